@@ -135,7 +135,8 @@ from .exceptions import ConvergenceError, InvalidInputError
 
 Array = np.ndarray
 
-STATUSES = ("solved", "infeasible", "soft")
+#: A frame's status; "failed" only from ``Solver.solve_batch`` (and run_trial): the solver did not finish it.
+STATUSES = ("solved", "infeasible", "soft", "failed")
 GAGNON_GAIN_BOUNDS = (0.5, 1.5)
 SYMMETRIC_GAIN_FLOOR = 1e-6
 CUBIC_CURVATURE_FLOOR = 1e-3
@@ -355,24 +356,39 @@ def kkt_residuals(gradient: np.ndarray, C: np.ndarray, d: np.ndarray, lower: np.
         gradient: ∇f(x); y: (rows of C,) equality multipliers; z: (n,) bound multipliers.
     A NaN or infinity anywhere in x, y, z or ∇f gives infinite residuals (never a pass).
     """
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(z))
-            and np.all(np.isfinite(gradient))):
-        return KKTResiduals(np.inf, np.inf, np.inf)
-    cty = C.T @ y
-    dual_scale = max(1.0, np.abs(gradient).max(), np.abs(cty).max())
-    stationarity = np.abs(gradient + cty + z).max() / dual_scale
-    x_abs = np.abs(x)
-    x_scale = max(1.0, x_abs.max())
-    moment_scale = max(np.abs(d).max(), (np.abs(C) @ x_abs).max(), np.abs(C).max(), np.finfo(float).tiny)
-    balance = np.abs(C @ x - d).max() / moment_scale
-    violation = max(np.maximum(lower - x, x - upper).max(), 0.0)
-    primal = max(balance, violation / x_scale)
-    cap = 1.0 + x_abs
-    slack_lower = np.clip(x - lower, 0.0, cap)
-    slack_upper = np.clip(upper - x, 0.0, cap)
-    products = np.maximum(-z, 0.0) * slack_lower + np.maximum(z, 0.0) * slack_upper
-    complementarity = products.max() / (dual_scale * x_scale)
-    return KKTResiduals(float(stationarity), float(primal), float(complementarity))
+    out = kkt_residuals_batch(gradient[None], C[None], d[None], lower, upper, x[None], y[None], z[None])[0]
+    return KKTResiduals(float(out[0]), float(out[1]), float(out[2]))
+
+
+def kkt_residuals_batch(gradient: Array, C: Array, d: Array, lower: Array, upper: Array, x: Array, y: Array,
+                        z: Array) -> Array:
+    """(N, 3) stationarity, primal feasibility, complementarity of N problems (``kkt_residuals``).
+
+    Arrays gain a leading frame axis: gradient, x, z (N, n), C (N, k, n), d, y (N, k); the bounds
+    are (n,) or (N, n).
+    """
+    finite = (np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & np.isfinite(z).all(axis=1)
+              & np.isfinite(gradient).all(axis=1))
+    with np.errstate(invalid="ignore", over="ignore"):
+        cty = np.einsum("nkm,nk->nm", C, y)
+        dual_scale = np.maximum(1.0, np.maximum(np.abs(gradient).max(axis=1), np.abs(cty).max(axis=1)))
+        stationarity = np.abs(gradient + cty + z).max(axis=1) / dual_scale
+        x_abs = np.abs(x)
+        x_scale = np.maximum(1.0, x_abs.max(axis=1))
+        abs_C = np.abs(C)
+        moment_scale = np.maximum.reduce([np.abs(d).max(axis=1), np.einsum("nkm,nm->nk", abs_C, x_abs).max(axis=1),
+                                          abs_C.max(axis=(1, 2)), np.full(len(x), np.finfo(float).tiny)])
+        balance = np.abs(np.einsum("nkm,nm->nk", C, x) - d).max(axis=1) / moment_scale
+        violation = np.maximum(np.maximum(lower - x, x - upper).max(axis=1), 0.0)
+        primal = np.maximum(balance, violation / x_scale)
+        cap = 1.0 + x_abs
+        slack_lower = np.clip(x - lower, 0.0, cap)
+        slack_upper = np.clip(upper - x, 0.0, cap)
+        products = np.maximum(-z, 0.0) * slack_lower + np.maximum(z, 0.0) * slack_upper
+        complementarity = products.max(axis=1) / (dual_scale * x_scale)
+    out = np.stack([stationarity, primal, complementarity], axis=1)
+    out[~finite] = np.inf
+    return out
 
 
 def _solve_on_active_set(h: Array, c: Array, C: Array, d: Array, lower: Array, upper: Array, at_lower: Array,
@@ -1093,6 +1109,10 @@ class Solver:
             if key not in parameters or key in ("moment_arm_m", "target_moment_Nm", "workspace"):
                 raise InvalidInputError(key, f"not an option of {name}")
         self.options = options
+        # every option's value, defaults included (solve_batch reads them)
+        self._all_options = {key: p.default for key, p in parameters.items()
+                             if p.default is not inspect.Parameter.empty}
+        self._all_options.update(options)
         self.workspace = Workspace(warm_start, active_set_prediction)
 
     def solve(self, moment_arm_m: np.ndarray, target_moment_Nm: np.ndarray, force_N: np.ndarray | None = None,
@@ -1104,6 +1124,101 @@ class Solver:
         return self.function(moment_arm_m, target_moment_Nm, force_N, max_force_N, workspace=self.workspace,
                              **options)
 
+    def solve_batch(self, moment_arm_m: np.ndarray, target_moment_Nm: np.ndarray, force_N: np.ndarray | None = None,
+                    max_force_N: np.ndarray | None = None, *, passive_force_N: np.ndarray | None = None) -> BatchResult:
+        """N consecutive frames: arrays as :meth:`solve` with a leading frame axis (max_force_N (n_m,) or (N, n_m)).
+
+        The same answers as N calls of :meth:`solve`, faster.  For the quadratic costs
+        (``emg_assisted``, ``emg_assisted_bounded``, ``static_optimization``) the frames go in
+        blocks of ``_BATCH_FRAMES``, each frame of a block starting from the binding set of the
+        last frame before the block: the workspace's first tier (the direct solve on that set and
+        the primal-dual active-set updates) vectorised over the block, accepted only under the
+        same KKT and moment tests.  A frame it does not settle goes through :meth:`solve`
+        (ProxSuite, infeasibility, soft mode), warm-started from the frame before it.  A frame
+        whose solve raises ConvergenceError is "failed" (NaN) and the workspace starts afresh.
+        """
+        A = np.asarray(moment_arm_m, dtype=float)
+        b = np.asarray(target_moment_Nm, dtype=float)
+        if A.ndim != 3 or b.shape != A.shape[:2]:
+            raise InvalidInputError("moment_arm_m", f"expected (N, n_rot, n_m) and (N, n_rot), got {A.shape} and {b.shape}")
+        n, k, m = A.shape
+        F = None if force_N is None else np.asarray(force_N, dtype=float)
+        f_max = None if max_force_N is None else np.asarray(max_force_N, dtype=float)
+        passive = None if passive_force_N is None else np.asarray(passive_force_N, dtype=float)
+        is_gain = self.name.startswith("emg")
+        out = BatchResult(self.name, np.full(n, "failed", dtype=object), np.full((n, m), np.nan) if is_gain else None,
+                          np.full((n, m), np.nan), np.full((n, k), np.nan), np.full(n, np.nan), np.zeros(n, dtype=int),
+                          np.zeros(n, dtype=int), np.full((n, 3), np.nan), np.full((n, k), np.nan))
+        options = self._all_options
+        ws = self.workspace
+        key = (m, k)
+        programs = None
+        if self.name in _BATCHED and ws.warm_start and ws.active_set_prediction and not options["soft"]:
+            programs = _batch_programs(self.name, A, b, F, f_max, passive, options)
+        if programs is None:
+            for i in range(n):
+                self._solve_frame(out, i, A, b, F, f_max, passive)
+            return out
+        C, d, h, c, lower, upper, scale, offset, weight = programs
+        for first in range(0, n, _BATCH_FRAMES):
+            block = slice(first, min(first + _BATCH_FRAMES, n))
+            if key not in ws._active:
+                self._solve_frame(out, first, A, b, F, f_max, passive)   # its set seeds the block
+                block = slice(first + 1, block.stop)
+                if key not in ws._active:                # no set to start from: frame by frame
+                    for i in range(block.start, block.stop):
+                        self._solve_frame(out, i, A, b, F, f_max, passive)
+                    continue
+                if block.start >= block.stop:
+                    continue
+            guess_lower, guess_upper = (np.broadcast_to(s, (block.stop - block.start, m)) for s in ws._active[key])
+            accepted, x, y, z, its, kkt, at_lower, at_upper = _active_set_batch(
+                C[block], d[block], h[block], c[block], lower, upper, guess_lower, guess_upper, options["kkt_tolerance"])
+            force = offset[block] + scale[block] * x
+            residual = (A[block] @ force[:, :, None])[..., 0] - b[block]
+            accepted &= np.abs(residual).max(axis=1) <= options["moment_tolerance_Nm"]
+            idx = np.flatnonzero(accepted)
+            at = idx + block.start
+            out.status[at] = "solved"
+            out.force_N[at], out.moment_residual_Nm[at] = force[idx], residual[idx]
+            if is_gain:
+                out.gain[at] = x[idx]
+                out.objective[at] = np.sum(weight[block][idx] * (1.0 - x[idx]) ** 2, axis=1)
+            else:
+                out.objective[at] = np.sum(x[idx] ** 2, axis=1)
+            out.iterations[at], out.qp_solves[at] = its[idx], 1
+            out.kkt[at] = kkt[idx]                 # x is within its bounds: the clipped x of solve
+            out.moment_multiplier[at] = y[idx]
+            for j in np.flatnonzero(~accepted):
+                if j > 0 and accepted[j - 1]:
+                    # the frame before was solved in the block: the workspace starts from it
+                    ws.previous_x[self.name] = x[j - 1]
+                    ws.infeasible[self.name] = False
+                    ws._active[key] = (at_lower[j - 1], at_upper[j - 1])
+                self._solve_frame(out, block.start + j, A, b, F, f_max, passive)
+            if accepted[-1]:
+                ws.previous_x[self.name] = x[-1]
+                ws.infeasible[self.name] = False
+                ws._active[key] = (at_lower[-1], at_upper[-1])
+        return out
+
+    def _solve_frame(self, out: BatchResult, i: int, A: Array, b: Array, F: Array | None, f_max: Array | None,
+                     passive: Array | None) -> None:
+        f_max_i = None if f_max is None else (f_max if f_max.ndim == 1 else f_max[i])
+        try:
+            res = self.solve(A[i], b[i], None if F is None else F[i], f_max_i,
+                             passive_force_N=None if passive is None else passive[i])
+        except ConvergenceError:
+            self.reset()
+            return
+        out.status[i] = res.status
+        if out.gain is not None and res.gain is not None:
+            out.gain[i] = res.gain
+        out.force_N[i], out.moment_residual_Nm[i], out.objective[i] = res.force_N, res.moment_residual_Nm, res.objective
+        out.iterations[i], out.qp_solves[i] = res.iterations, res.qp_solves
+        out.kkt[i] = (res.kkt.stationarity, res.kkt.primal_feasibility, res.kkt.complementarity)
+        out.moment_multiplier[i] = res.moment_multiplier
+
     def reset(self) -> None:
         """Forget the previous frames (the next solve is cold)."""
         self.workspace = Workspace(self.workspace.warm_start, self.workspace.active_set_prediction)
@@ -1111,6 +1226,164 @@ class Solver:
     def __repr__(self) -> str:
         options = ", ".join(f"{k}={v!r}" for k, v in self.options.items())
         return f"Solver({self.name!r}{', ' + options if options else ''}; {self.workspace!r})"
+
+
+@dataclasses.dataclass
+class BatchResult:
+    """The answers of N frames as arrays (``Solver.solve_batch``); ``result[i]`` is frame i's SolverResult.
+
+    Fields as ``SolverResult`` with a leading frame axis; ``kkt`` is (N, 3) (stationarity,
+    primal feasibility, complementarity); ``gain`` is None for static optimisation.  A frame the
+    solver could not finish has status "failed" and NaN everywhere.
+    """
+
+    solver: str
+    status: np.ndarray
+    gain: np.ndarray | None
+    force_N: np.ndarray
+    moment_residual_Nm: np.ndarray
+    objective: np.ndarray
+    iterations: np.ndarray
+    qp_solves: np.ndarray
+    kkt: np.ndarray
+    moment_multiplier: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def __getitem__(self, i: int) -> SolverResult:
+        return SolverResult(self.solver, str(self.status[i]), None if self.gain is None else self.gain[i],
+                            self.force_N[i], self.moment_residual_Nm[i], float(self.objective[i]),
+                            int(self.iterations[i]), int(self.qp_solves[i]), KKTResiduals(*map(float, self.kkt[i])),
+                            self.moment_multiplier[i])
+
+    def __repr__(self) -> str:
+        solved = int(np.sum(self.status == "solved"))
+        return f"BatchResult({self.solver}: {len(self)} frames, {solved} solved)"
+
+
+#: Frames ``Solver.solve_batch`` solves together: a block starts from the set of the frame before it.
+_BATCH_FRAMES = 10
+#: Solvers whose frames ``Solver.solve_batch`` can solve together (one QP with diagonal Hessian each).
+_BATCHED = ("emg_assisted", "emg_assisted_bounded", "static_optimization")
+
+
+def _batch_programs(name: str, A: Array, b: Array, F: Array | None, f_max: Array | None, passive: Array | None,
+                    options: dict[str, Any]) -> tuple[Array, ...] | None:
+    """The N QPs of a quadratic solver at once: (C, d, h, c, lower, upper, scale, offset, weight).
+
+    None when an input would be refused: the frame-by-frame path then raises the precise error.
+    """
+    n, _, m = A.shape
+    arrays = [A, b] + [a for a in (F, f_max, passive) if a is not None]
+    # a sum is finite only if every term is (an overflow only sends the frames the careful way)
+    if not all(np.isfinite(np.sum(a)) for a in arrays):
+        return None
+    try:
+        lower, upper = _bounds(options["bounds"], m)
+    except InvalidInputError:
+        return None
+    if name.startswith("emg"):
+        if F is None or F.shape != (n, m) or np.any(F < 0.0):
+            return None
+        if passive is not None and (passive.shape != (n, m) or np.any(passive < 0.0)
+                                    or np.any(passive > F * (1 + 1e-12) + 1e-12)):
+            return None
+        if options["gain_active_only"]:
+            if passive is None:
+                return None
+            gained, fixed = np.maximum(F - passive, 0.0), passive
+        else:
+            gained, fixed = F, None
+        weight = gained
+        scale = gained
+        c_unit = -2.0                      # ∇(1 − g)² at g = 0
+    else:
+        f_max = np.broadcast_to(f_max, (n, m)) if f_max is not None else None
+        if f_max is None or np.any(f_max < 0.0) or (passive is not None and np.any(passive < 0.0)):
+            return None
+        fixed = passive
+        weight = np.ones((n, m))
+        scale = f_max
+        c_unit = 0.0
+    C = A * scale[:, None, :]
+    d = b - np.einsum("nkm,nm->nk", A, fixed) if fixed is not None else b.copy()
+    model_weight = np.where(weight > 0.0, weight, 1.0)
+    offset = np.zeros((n, m)) if fixed is None else fixed
+    return C, d, 2.0 * model_weight, c_unit * model_weight, lower, upper, scale, offset, weight
+
+
+def _active_set_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, upper: Array, at_lower: Array,
+                      at_upper: Array, tolerance: float,
+                      max_iterations: int = 3 * _ACTIVE_SET_MAX_ITERATIONS) -> tuple[Array, ...]:
+    """``Workspace._active_set_solve`` on N QPs at once: (accepted (N,), x, y, z, iterations, kkt (N, 3),
+    the binding sets at_lower, at_upper).
+
+    Every frame starts from its own guess of the binding bounds and iterates until its set
+    settles; a frame is accepted only when its KKT residuals are below min(1e-10, tolerance), the
+    test of the frame-by-frame path.  The Schur complements S = C_F diag(1/h_F) C_Fᵀ are formed
+    once and then updated by the few columns that join or leave the free set (a rank-k update
+    per iteration), so an iteration costs a few matrix-vector products per frame.  A batch
+    starts further from most of its frames than the previous frame would, hence more iterations
+    than frame by frame (each far cheaper).
+    """
+    n, k, m = C.shape
+    finite_lower, finite_upper = np.isfinite(lower), np.isfinite(upper)
+    at_lower, at_upper = at_lower.copy(), at_upper.copy()
+    h_inv = 1.0 / h
+    free = ~(at_lower | at_upper)
+    schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C.transpose(0, 2, 1)
+    settled = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n, dtype=int)
+    x = y = z = None
+    for _ in range(max_iterations):
+        x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+        # S y = −C_F (c_F / h_F) − (d − C_B x_B)
+        y = _solve_many(schur, -np.einsum("nkm,nm->nk", C, np.where(free, h_inv * c, -x_bound)) - d)
+        cty = np.einsum("nkm,nk->nm", C, y)
+        x = np.where(free, -(c + cty) * h_inv, x_bound)
+        z = np.where(free, 0.0, -(h * x + c + cty))
+        iterations[~settled] += 1
+        new_lower = (at_lower & (z < 0.0)) | (free & finite_lower & (x < lower))
+        new_upper = (at_upper & (z > 0.0)) | (free & finite_upper & (x > upper))
+        finite = np.isfinite(y).all(axis=1)
+        settled |= ((new_lower == at_lower).all(axis=1) & (new_upper == at_upper).all(axis=1)) | ~finite
+        if settled.all():
+            break
+        new_lower[settled], new_upper[settled] = at_lower[settled], at_upper[settled]
+        new_free = ~(new_lower | new_upper)
+        change = new_free != free
+        # the rank-k update: + columns that became free, − those that became bound
+        count = change.sum(axis=1)
+        width = int(count.max())
+        order = np.argsort(~change, axis=1, kind="stable")[:, :width]          # changed columns first
+        sign = np.where(np.take_along_axis(change, order, axis=1),
+                        np.where(np.take_along_axis(new_free, order, axis=1), 1.0, -1.0), 0.0)
+        cols = np.take_along_axis(C, order[:, None, :], axis=2)
+        weight = sign * np.take_along_axis(h_inv, order, axis=1)
+        schur += (cols * weight[:, None, :]) @ cols.transpose(0, 2, 1)
+        at_lower, at_upper, free = new_lower, new_upper, new_free
+    settled &= np.isfinite(y).all(axis=1)
+    kkt = np.full((n, 3), np.inf)
+    if settled.any():
+        kkt[settled] = kkt_residuals_batch(h[settled] * x[settled] + c[settled], C[settled], d[settled], lower, upper,
+                                           x[settled], y[settled], z[settled])
+    accepted = settled & (kkt.max(axis=1) <= min(_DIRECT_KKT_TOLERANCE, tolerance))
+    return accepted, x, y, z, iterations, kkt, at_lower, at_upper
+
+
+def _solve_many(S: Array, r: Array) -> Array:
+    """y with S y = r for a stack of symmetric positive definite S; NaN rows where S is singular."""
+    try:
+        return np.linalg.solve(S, r[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full(r.shape, np.nan)
+        for i in range(len(S)):                 # only when some frame is singular: find which
+            try:
+                out[i] = np.linalg.solve(S[i], r[i])
+            except np.linalg.LinAlgError:
+                pass
+        return out
 
 
 def _reference_costs(name: str) -> tuple[Callable, Callable, Callable]:

@@ -59,6 +59,56 @@ class PathState:
         return self.points_grouped_m[:, self.point_order].T
 
 
+
+class PathBatch:
+    """Lengths, velocities and ∂ℓ/∂q of N frames (:meth:`PathSet.evaluate_batch`).
+
+    Attributes:
+        length_m, velocity_m_s: (N, paths).
+        jacobian_values: (N, entries) the Jacobian's entries on the path set's fixed pattern
+            (``PathSet.jacobian_pattern``: one entry per segment crossing a DOF; a path's
+            entries on one DOF add up).
+    :meth:`jacobian` gives dense rows, :meth:`transpose_product` the products Jᵀ f.
+    """
+
+    def __init__(self, paths: "PathSet", length_m: np.ndarray, velocity_m_s: np.ndarray,
+                 jacobian_values: np.ndarray, points_grouped_m: np.ndarray) -> None:
+        self.paths = paths
+        self.length_m = length_m
+        self.velocity_m_s = velocity_m_s
+        self.jacobian_values = jacobian_values
+        self.points_grouped_m = points_grouped_m
+
+    @property
+    def n_frames(self) -> int:
+        return self.length_m.shape[0]
+
+    def jacobian(self, rows: slice = slice(None), columns: np.ndarray | None = None) -> np.ndarray:
+        """Dense ∂ℓ/∂q (N, paths in ``rows``, columns) of a contiguous range of paths.
+
+        ``columns`` (DOF indices, default all nv) picks and orders the columns, e.g. the
+        rotational DOF for moment arms.
+        """
+        scatter, shape = self.paths._scatter(rows, columns)
+        return (self.jacobian_values @ scatter).reshape((self.n_frames,) + shape)
+
+    def transpose_product(self, force: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+        """(N, nv) Jᵀ f for f (N, paths in ``rows``): the generalized force is −Jᵀ f for tensions f."""
+        start, stop, _ = rows.indices(self.paths.n_paths)
+        full = np.zeros((self.n_frames, self.paths.n_paths))
+        full[:, start:stop] = force
+        out = np.zeros((self.n_frames, self.paths.model.nv))
+        for (_, paths, _, cols), block in zip(self.paths._batch_groups, self.blocks()):
+            out[:, cols] += (full[:, None, paths] @ block)[:, 0]
+        return out
+
+    def blocks(self) -> list[np.ndarray]:
+        """The Jacobian's entries as one (N, segments, DOF) view per band group of the path set."""
+        n = self.n_frames
+        return [self.jacobian_values[:, lo:hi].reshape(n, len(members), len(cols))
+                for (members, _, _, cols), (lo, hi) in zip(self.paths._batch_groups, self.paths._group_entries)]
+
+
 class PathSet:
     """A set of via-point paths on a Pinocchio model, evaluated together.
 
@@ -135,8 +185,74 @@ class PathSet:
         cols = s_idx * nv + k_idx
         self._band_sum = sparse.csr_matrix((self.band[self._moving][s_idx, k_idx], (rows, cols)),
                                            shape=(len(self.names) * nv, len(self._moving) * nv))
+        moving_paths = self.seg_path[self._moving]
+        self._moving_sum = sparse.csr_matrix((np.ones(len(self._moving)), (moving_paths, np.arange(len(self._moving)))),
+                                             shape=(len(self.names), len(self._moving)))
+        fixed = np.setdiff1d(np.arange(len(self.seg_path)), self._moving)
+        fixed_len = np.linalg.norm(self.point_local[self.seg_b[fixed]] - self.point_local[self.seg_a[fixed]], axis=1)
+        self._fixed_length_m = np.bincount(self.seg_path[fixed], weights=fixed_len, minlength=len(self.names))
         self._points = np.empty((3, len(points)))
         self.data = model.createData()
+        self._batch_groups = self._band_groups()
+        # the Jacobian's entries, block after block (segment-major within a block), and the
+        # sparse sums that turn them into path rows, DOF columns or dense blocks
+        entry_path, entry_column, self._group_entries = [], [], []
+        for members, paths, sign, cols in self._batch_groups:
+            lo = sum(len(p) for p in entry_path)
+            entry_path.append(np.repeat(paths, len(cols)))
+            entry_column.append(np.tile(cols, len(paths)))
+            self._group_entries.append((lo, lo + len(paths) * len(cols)))
+        path_of = np.concatenate(entry_path) if entry_path else np.zeros(0, dtype=int)
+        column_of = np.concatenate(entry_column) if entry_column else np.zeros(0, dtype=int)
+        #: (path, DOF) of every entry of ``PathBatch.jacobian_values``.
+        self.jacobian_pattern = (path_of, column_of)
+        self._n_entries = len(path_of)
+        self._scatters: dict[tuple, tuple[sparse.csr_matrix, tuple[int, int]]] = {}
+
+    def _band_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """The moving segments grouped by the columns of their band, for :meth:`evaluate_batch`.
+
+        One group: (indices into the moving segments, their paths, their signs ±1, the band's
+        columns).  A path appears at most once in a group (its k-th segment with that band goes
+        to the k-th group of the band), so per-group scatters into path rows never collide.
+        Returns a few dozen groups: one batched product each, whatever the number of elements.
+        """
+        keys: dict[tuple, list[int]] = {}
+        seen: dict[tuple, int] = {}
+        for k, s in enumerate(self._moving):
+            row = self.band[s]
+            cols = tuple(np.flatnonzero(row).tolist())
+            signs = np.unique(row[list(cols)])
+            if signs.size != 1:                     # excluded by the branch check above
+                raise InvalidInputError("paths", f"segment {s} moves joints in both senses")
+            path = int(self.seg_path[s])
+            occurrence = seen.get((cols, path), 0)
+            seen[(cols, path)] = occurrence + 1
+            keys.setdefault((cols, occurrence), []).append(k)
+        out = []
+        for (cols, _), members in keys.items():
+            members_a = np.array(members, dtype=int)
+            segments = self._moving[members_a]
+            out.append((members_a, self.seg_path[segments].copy(), self.band[segments, cols[0]].copy(),
+                        np.array(cols, dtype=int)))
+        return out
+
+    def _scatter(self, rows: slice, columns: np.ndarray | None) -> tuple[sparse.csr_matrix, tuple[int, int]]:
+        """The sparse map from Jacobian entries to a dense (paths in rows) × columns block (cached)."""
+        start, stop, _ = rows.indices(self.n_paths)
+        nv = self.model.nv
+        columns = np.arange(nv) if columns is None else np.asarray(columns, dtype=int)
+        key = (start, stop, columns.tobytes())
+        if key not in self._scatters:
+            position = np.full(nv, -1)
+            position[columns] = np.arange(len(columns))
+            path, column = self.jacobian_pattern
+            keep = np.flatnonzero((path >= start) & (path < stop) & (position[column] >= 0))
+            target = (path[keep] - start) * len(columns) + position[column[keep]]
+            shape = (stop - start, len(columns))
+            self._scatters[key] = (sparse.csr_matrix((np.ones(len(keep)), (keep, target)),
+                                                     shape=(self._n_entries, shape[0] * shape[1])), shape)
+        return self._scatters[key]
 
     @property
     def n_paths(self) -> int:
@@ -189,6 +305,58 @@ class PathSet:
         jac = (self._band_sum @ rows.ravel()).reshape(self.n_paths, nv)
         vel = jac @ v if v is not None else np.zeros_like(length)
         return PathState(length, vel, jac, p.copy(), self._inverse_order)
+
+
+    def evaluate_batch(self, q: np.ndarray, v: np.ndarray | None = None) -> "PathBatch":
+        """:meth:`evaluate` for N frames at once: q (N, nq), v (N, nv) → :class:`PathBatch`.
+
+        Pinocchio runs once per frame (``computeJointJacobians``: the placements and J⁰); all
+        the rest is vectorised over frames, points and segments.  The Jacobian is kept as one
+        block per band group (see ``_band_groups``) rather than a dense (N, paths, nv) array:
+        its products (velocities, Jᵀ f) and the dense rows a caller asks for come from the
+        blocks.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n, nv = len(q), self.model.nv
+        v = np.zeros((n, nv)) if v is None else np.atleast_2d(np.asarray(v, dtype=float))
+        d = self.data
+        n_bodies = len(self.body_ids)
+        rot = np.empty((n, n_bodies, 3, 3))
+        trans = np.empty((n, n_bodies, 3))
+        jac0 = np.empty((n, 6, nv))
+        for i in range(n):                              # Pinocchio's C++: one pass per frame
+            jac0[i] = pin.computeJointJacobians(self.model, d, q[i])
+            placements = d.oMi
+            for k, j in enumerate(self.body_ids):       # the bodies (9), not the points
+                placement = placements[j]
+                rot[i, k] = placement.rotation
+                trans[i, k] = placement.translation
+        # coordinate-major layout (xyz, points, frames): gathers and products run on contiguous rows
+        p = np.empty((3, len(self.point_joint), n))
+        for k, (j, lo, hi, local) in enumerate(self._groups):
+            world = (rot[:, k].reshape(3 * n, 3) @ local).reshape(n, 3, hi - lo)     # R p, every frame
+            p[:, lo:hi] = world.transpose(1, 2, 0) + trans[:, k].T[:, None, :]
+        m = self._moving
+        pb = np.take(p, self._gb[m], axis=1)
+        delta = pb - np.take(p, self._ga[m], axis=1)
+        seg_len = np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
+        # segments inside one body have their constant length
+        length = self._fixed_length_m[:, None] + self._moving_sum @ seg_len
+        u = delta / seg_len
+        # rows: u (3) and p_b × u (3) per segment, against J⁰'s linear and angular rows.
+        arm = np.empty((6, len(m), n))
+        arm[:3] = u
+        arm[3] = pb[1] * u[2] - pb[2] * u[1]
+        arm[4] = pb[2] * u[0] - pb[0] * u[2]
+        arm[5] = pb[0] * u[1] - pb[1] * u[0]
+        arm_by_frame = arm.transpose(2, 1, 0)
+        values = np.empty((n, self._n_entries))
+        velocity = np.zeros((n, self.n_paths))
+        for (members, paths, sign, cols), (lo, hi) in zip(self._batch_groups, self._group_entries):
+            block = values[:, lo:hi].reshape(n, len(members), len(cols))             # a view
+            np.matmul(arm_by_frame[:, members] * sign[:, None], jac0[:, :, cols], out=block)
+            velocity[:, paths] += (block @ v[:, cols, None])[..., 0]                  # paths unique here
+        return PathBatch(self, length.T, velocity, values, p)
 
 
 def finite_difference_jacobian(paths: PathSet, q: np.ndarray, step: float = 1e-6) -> np.ndarray:

@@ -142,25 +142,28 @@ class NeckEvaluator:
         assembly of A and b and the translational parts are vectorised over the frames.
         """
         a = self.anatomy
-        n, nv = len(q), self.neck.model.nv
-        n_e = a.paths.n_paths
-        length = np.empty((n, n_e))
-        vel = np.empty((n, n_e))
-        jac = np.empty((n, n_e, nv))
-        for i in range(n):
-            if self.reference:
-                jac[i] = finite_difference_jacobian(a.paths, q[i])
-                length[i] = a.paths.lengths(q[i])
-                vel[i] = jac[i] @ v[i]
-            else:
-                st = a.paths.evaluate(q[i], v[i])
-                length[i], vel[i], jac[i] = st.length_m, st.velocity_m_s, st.jacobian
+        n = len(q)
+        if self.reference:
+            # the thesis's method: finite-difference tendon excursions, frame by frame
+            jac = np.stack([finite_difference_jacobian(a.paths, qi) for qi in q])
+            length = np.stack([a.paths.lengths(qi) for qi in q])
+            vel = np.einsum("nej,nj->ne", jac, v)
+
+            def jacobian(rows: slice, columns: np.ndarray) -> np.ndarray:
+                return jac[:, rows][:, :, columns]
+
+            def transpose_product(force: np.ndarray, rows: slice) -> np.ndarray:
+                return np.einsum("nej,ne->nj", jac[:, rows], force)
+        else:
+            batch = a.paths.evaluate_batch(q, v)
+            length, vel = batch.length_m, batch.velocity_m_s
+            jacobian, transpose_product = batch.jacobian, batch.transpose_product
         tau_tissue = np.zeros_like(tau)
         if self.use_ligaments and self.n_l:
-            jl = jac[:, self.l_slice]
             f_l = a.ligaments.law.force_N(length[:, self.l_slice])
-            tau_tissue -= np.einsum("nej,ne->nj", jl, f_l)
-            lig_trans = np.einsum("nej,ne->nj", jl[:, :, self.trans], f_l)
+            jtf = transpose_product(f_l, self.l_slice)
+            tau_tissue -= jtf
+            lig_trans = jtf[:, self.trans]
         else:
             f_l = np.zeros((n, a.n_ligament_elements))
             lig_trans = np.zeros((n, len(self.trans)))
@@ -170,11 +173,10 @@ class NeckEvaluator:
             tau_tissue[:, a.disc_index.ravel()] += disc.reshape(n, -1)
         b = tau[:, self.rot] - tau_tissue[:, self.rot]
         if self.use_muscles and self.n_m:
-            jm = jac[:, self.m_slice]
             act, pas = muscle_force_N(activation, length[:, self.m_slice], vel[:, self.m_slice],
                                       self.rest_m, self.f_max, a.hill)
-            A = -jm[:, :, self.rot].transpose(0, 2, 1)
-            P = jm[:, :, self.trans]
+            A = -jacobian(self.m_slice, self.rot).transpose(0, 2, 1)
+            P = jacobian(self.m_slice, self.trans)
         else:
             act = pas = np.zeros((n, 0))
             A = np.zeros((n, len(self.rot), 0))
@@ -321,34 +323,38 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=n, desc=trial.name or "frames", unit="frame", leave=False)
-    chunk = 200                                  # frames per batch: bounds the Jacobians' memory
+    chunk = 50                                   # frames per batch: its arrays stay in cache
     for start in range(0, n, chunk):
         sl = slice(start, min(start + chunk, n))
         batch = ev.frames(q[sl], v[sl], loads.tau[sl], act[sl])
         f_m = np.zeros((sl.stop - start, n_m))
+        if qp is not None and not reference:
+            # the chunk's frames together, each warm-started from its neighbours (Solver.solve_batch)
+            res = qp.solve_batch(batch.A_m, batch.b_Nm, batch.force_active_N + batch.force_passive_N, batch.f_max_N,
+                                 passive_force_N=batch.force_passive_N)
+            f_m[:] = res.force_N
+            status[sl] = res.status
+            out["moment_residual_Nm"][sl] = res.moment_residual_Nm
+            if res.gain is not None:
+                out["gain"][sl] = res.gain
         for k in range(sl.stop - start):
             i = start + k
-            if qp is not None:
+            if qp is not None and reference:
                 args = (batch.A_m[k], batch.b_Nm[k], batch.force_active_N[k] + batch.force_passive_N[k],
                         batch.f_max_N)
                 try:
-                    if reference:
-                        res = reference_solve(solver, *args, passive_force_N=batch.force_passive_N[k],
-                                              **solver_options)
-                    else:
-                        res = qp.solve(*args, passive_force_N=batch.force_passive_N[k])
+                    res = reference_solve(solver, *args, passive_force_N=batch.force_passive_N[k], **solver_options)
                 except ConvergenceError:
-                    # One frame the solver cannot finish is reported as failed; the trial goes on.
+                    # one frame scipy cannot finish is reported as failed; the trial goes on
                     status[i] = "failed"
                     f_m[k] = np.nan
-                    qp.reset()
                     continue
                 f_m[k] = res.force_N
                 status[i] = res.status
                 out["moment_residual_Nm"][i] = res.moment_residual_Nm
                 if res.gain is not None:
                     out["gain"][i] = res.gain
-            else:
+            elif qp is None:
                 residual = -batch.b_Nm[k]
                 out["moment_residual_Nm"][i] = residual
                 status[i] = "solved" if np.max(np.abs(residual)) < 1e-6 else "infeasible"

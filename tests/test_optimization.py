@@ -371,3 +371,26 @@ def test_bench_script_smoke(capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out["solvers"]) == set(opt.SOLVERS)
     assert all(v["warm_ms_per_frame"] > 0 and v["all_solved"] for v in out["solvers"].values())
+
+
+@pytest.mark.parametrize("name", list(opt.SOLVERS))
+def test_solve_batch_equals_frame_by_frame(name):
+    """Solver.solve_batch gives the frame-by-frame answers and statuses, an infeasible frame included."""
+    seq = frames(25)
+    arm, b, force, f_max = seq[13]
+    seq[13] = (arm, 3.0 * arm @ np.maximum(force, f_max), force, f_max)     # beyond the muscles' reach
+    bounds = {"bounds": (0.0, 1.0)} if name.startswith("static") else {"bounds": (0.0, 1.5)}
+    one, many = opt.Solver(name, **bounds), opt.Solver(name, **bounds)
+    expected = [one.solve(*frame) for frame in seq]
+    stack = [np.stack([frame[k] for frame in seq]) for k in range(4)]
+    got = many.solve_batch(*stack)
+    assert len(got) == len(seq)
+    assert [r.status for r in expected] == list(got.status) == ["solved"] * 13 + ["infeasible"] + ["solved"] * 11
+    for i, (r, frame) in enumerate(zip(expected, seq)):
+        g = got[i]
+        np.testing.assert_allclose(g.force_N, r.force_N, rtol=0, atol=1e-6 * np.abs(r.force_N).max())
+        np.testing.assert_allclose(g.moment_residual_Nm, r.moment_residual_Nm, atol=1e-8)
+        if r.solved:
+            assert g.kkt.max() < KKT and g.moment_residual_max_Nm < 1e-6
+    # the batch continues the warm sequence: the next frame as the frame-by-frame solver would
+    np.testing.assert_allclose(many.solve(*seq[0]).force_N, one.solve(*seq[0]).force_N, atol=1e-6)

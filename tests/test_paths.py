@@ -56,3 +56,28 @@ def test_paths_across_the_neck_match_finite_differences(neck):
         assert np.abs(jac[2]).max() < 1e-14          # a path within one body never changes length
         # The anterior path shortens in flexion at every level it crosses: positive flexion arm.
         assert np.all(-jac[0, neck.rotational_index[:, 0]] > 0)
+
+
+def test_batch_evaluation_equals_frame_by_frame(neck):
+    """evaluate_batch (vectorised over frames, blocked Jacobian) gives evaluate's numbers."""
+    from cspine_pin import Anatomy
+
+    anat = Anatomy(neck)
+    ps = anat.paths
+    rng = np.random.default_rng(7)
+    n = 7
+    q = np.array([neck.posture(*rng.uniform([-30, -15, -40], [30, 15, 40])) for _ in range(n)])
+    q[:, neck.translational_index.ravel()] = rng.uniform(-1e-3, 1e-3, (n, 24))
+    v = rng.normal(size=(n, neck.model.nv))
+    batch = ps.evaluate_batch(q, v)
+    dense = batch.jacobian()
+    force = rng.uniform(0.0, 100.0, (n, ps.n_paths))
+    rot = neck.rotational_index.ravel()
+    muscles = anat.muscle_slice()
+    for i in range(n):
+        state = ps.evaluate(q[i], v[i])
+        np.testing.assert_allclose(batch.length_m[i], state.length_m, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(batch.velocity_m_s[i], state.velocity_m_s, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(dense[i], state.jacobian, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(batch.transpose_product(force)[i], state.jacobian.T @ force[i], rtol=1e-12)
+        np.testing.assert_allclose(batch.jacobian(muscles, rot)[i], state.jacobian[muscles][:, rot], rtol=0, atol=1e-15)
