@@ -370,15 +370,15 @@ def kkt_residuals_batch(gradient: Array, C: Array, d: Array, lower: Array, upper
     finite = (np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & np.isfinite(z).all(axis=1)
               & np.isfinite(gradient).all(axis=1))
     with np.errstate(invalid="ignore", over="ignore"):
-        cty = np.einsum("nkm,nk->nm", C, y)
+        cty = (y[:, None, :] @ C)[:, 0]
         dual_scale = np.maximum(1.0, np.maximum(np.abs(gradient).max(axis=1), np.abs(cty).max(axis=1)))
         stationarity = np.abs(gradient + cty + z).max(axis=1) / dual_scale
         x_abs = np.abs(x)
         x_scale = np.maximum(1.0, x_abs.max(axis=1))
         abs_C = np.abs(C)
-        moment_scale = np.maximum.reduce([np.abs(d).max(axis=1), np.einsum("nkm,nm->nk", abs_C, x_abs).max(axis=1),
+        moment_scale = np.maximum.reduce([np.abs(d).max(axis=1), (abs_C @ x_abs[:, :, None])[..., 0].max(axis=1),
                                           abs_C.max(axis=(1, 2)), np.full(len(x), np.finfo(float).tiny)])
-        balance = np.abs(np.einsum("nkm,nm->nk", C, x) - d).max(axis=1) / moment_scale
+        balance = np.abs((C @ x[:, :, None])[..., 0] - d).max(axis=1) / moment_scale
         violation = np.maximum(np.maximum(lower - x, x - upper).max(axis=1), 0.0)
         primal = np.maximum(balance, violation / x_scale)
         cap = 1.0 + x_abs
@@ -1125,7 +1125,7 @@ class Solver:
                              **options)
 
     def solve_batch(self, moment_arm_m: np.ndarray, target_moment_Nm: np.ndarray, force_N: np.ndarray | None = None,
-                    max_force_N: np.ndarray | None = None, *, passive_force_N: np.ndarray | None = None) -> BatchResult:
+                    max_force_N: np.ndarray | None = None, *, passive_force_N: np.ndarray | None = None) -> BatchSolution:
         """N consecutive frames: arrays as :meth:`solve` with a leading frame axis (max_force_N (n_m,) or (N, n_m)).
 
         The same answers as N calls of :meth:`solve`, faster.  For the quadratic costs
@@ -1146,7 +1146,7 @@ class Solver:
         f_max = None if max_force_N is None else np.asarray(max_force_N, dtype=float)
         passive = None if passive_force_N is None else np.asarray(passive_force_N, dtype=float)
         is_gain = self.name.startswith("emg")
-        out = BatchResult(self.name, np.full(n, "failed", dtype=object), np.full((n, m), np.nan) if is_gain else None,
+        out = BatchSolution(self.name, np.full(n, "failed", dtype=object), np.full((n, m), np.nan) if is_gain else None,
                           np.full((n, m), np.nan), np.full((n, k), np.nan), np.full(n, np.nan), np.zeros(n, dtype=int),
                           np.zeros(n, dtype=int), np.full((n, 3), np.nan), np.full((n, k), np.nan))
         options = self._all_options
@@ -1202,7 +1202,7 @@ class Solver:
                 ws._active[key] = (at_lower[-1], at_upper[-1])
         return out
 
-    def _solve_frame(self, out: BatchResult, i: int, A: Array, b: Array, F: Array | None, f_max: Array | None,
+    def _solve_frame(self, out: BatchSolution, i: int, A: Array, b: Array, F: Array | None, f_max: Array | None,
                      passive: Array | None) -> None:
         f_max_i = None if f_max is None else (f_max if f_max.ndim == 1 else f_max[i])
         try:
@@ -1229,7 +1229,7 @@ class Solver:
 
 
 @dataclasses.dataclass
-class BatchResult:
+class BatchSolution:
     """The answers of N frames as arrays (``Solver.solve_batch``); ``result[i]`` is frame i's SolverResult.
 
     Fields as ``SolverResult`` with a leading frame axis; ``kkt`` is (N, 3) (stationarity,
@@ -1259,7 +1259,7 @@ class BatchResult:
 
     def __repr__(self) -> str:
         solved = int(np.sum(self.status == "solved"))
-        return f"BatchResult({self.solver}: {len(self)} frames, {solved} solved)"
+        return f"BatchSolution({self.solver}: {len(self)} frames, {solved} solved)"
 
 
 #: Frames ``Solver.solve_batch`` solves together: a block starts from the set of the frame before it.
@@ -1321,48 +1321,41 @@ def _active_set_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, uppe
 
     Every frame starts from its own guess of the binding bounds and iterates until its set
     settles; a frame is accepted only when its KKT residuals are below min(1e-10, tolerance), the
-    test of the frame-by-frame path.  The Schur complements S = C_F diag(1/h_F) C_Fᵀ are formed
-    once and then updated by the few columns that join or leave the free set (a rank-k update
-    per iteration), so an iteration costs a few matrix-vector products per frame.  A batch
-    starts further from most of its frames than the previous frame would, hence more iterations
-    than frame by frame (each far cheaper).
+    test of the frame-by-frame path.  A block starts further from most of its frames than the
+    previous frame would, hence more iterations than frame by frame (each far cheaper).
     """
-    n, k, m = C.shape
+    n = C.shape[0]
     finite_lower, finite_upper = np.isfinite(lower), np.isfinite(upper)
+    has_upper = bool(finite_upper.any())
     at_lower, at_upper = at_lower.copy(), at_upper.copy()
     h_inv = 1.0 / h
-    free = ~(at_lower | at_upper)
-    schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C.transpose(0, 2, 1)
+    c_over_h = c * h_inv
+    C_T = C.transpose(0, 2, 1)
     settled = np.zeros(n, dtype=bool)
     iterations = np.zeros(n, dtype=int)
     x = y = z = None
     for _ in range(max_iterations):
-        x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
-        # S y = −C_F (c_F / h_F) − (d − C_B x_B)
-        y = _solve_many(schur, -np.einsum("nkm,nm->nk", C, np.where(free, h_inv * c, -x_bound)) - d)
-        cty = np.einsum("nkm,nk->nm", C, y)
+        free = ~(at_lower | at_upper)
+        x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0)) if has_upper else np.where(at_lower, lower, 0.0)
+        # S y = −C_F (c_F / h_F) − (d − C_B x_B),  S = C_F diag(1/h_F) C_Fᵀ
+        schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C_T
+        y = _solve_many(schur, -(C @ np.where(free, c_over_h, -x_bound)[:, :, None])[..., 0] - d)
+        cty = (y[:, None, :] @ C)[:, 0]
         x = np.where(free, -(c + cty) * h_inv, x_bound)
         z = np.where(free, 0.0, -(h * x + c + cty))
         iterations[~settled] += 1
         new_lower = (at_lower & (z < 0.0)) | (free & finite_lower & (x < lower))
-        new_upper = (at_upper & (z > 0.0)) | (free & finite_upper & (x > upper))
-        finite = np.isfinite(y).all(axis=1)
-        settled |= ((new_lower == at_lower).all(axis=1) & (new_upper == at_upper).all(axis=1)) | ~finite
+        settled_now = (new_lower == at_lower).all(axis=1)
+        if has_upper:
+            new_upper = (at_upper & (z > 0.0)) | (free & finite_upper & (x > upper))
+            settled_now &= (new_upper == at_upper).all(axis=1)
+        else:
+            new_upper = at_upper
+        settled |= settled_now | ~np.isfinite(y).all(axis=1)
         if settled.all():
             break
-        new_lower[settled], new_upper[settled] = at_lower[settled], at_upper[settled]
-        new_free = ~(new_lower | new_upper)
-        change = new_free != free
-        # the rank-k update: + columns that became free, − those that became bound
-        count = change.sum(axis=1)
-        width = int(count.max())
-        order = np.argsort(~change, axis=1, kind="stable")[:, :width]          # changed columns first
-        sign = np.where(np.take_along_axis(change, order, axis=1),
-                        np.where(np.take_along_axis(new_free, order, axis=1), 1.0, -1.0), 0.0)
-        cols = np.take_along_axis(C, order[:, None, :], axis=2)
-        weight = sign * np.take_along_axis(h_inv, order, axis=1)
-        schur += (cols * weight[:, None, :]) @ cols.transpose(0, 2, 1)
-        at_lower, at_upper, free = new_lower, new_upper, new_free
+        moving = ~settled
+        at_lower[moving], at_upper[moving] = new_lower[moving], new_upper[moving]
     settled &= np.isfinite(y).all(axis=1)
     kkt = np.full((n, 3), np.inf)
     if settled.any():

@@ -89,8 +89,11 @@ class PathBatch:
         ``columns`` (DOF indices, default all nv) picks and orders the columns, e.g. the
         rotational DOF for moment arms.
         """
-        scatter, shape = self.paths._scatter(rows, columns)
-        return (self.jacobian_values @ scatter).reshape((self.n_frames,) + shape)
+        layers, shape = self.paths._scatter(rows, columns)
+        out = np.zeros((self.n_frames, shape[0] * shape[1]))
+        for entries, targets in layers:      # a path's entries on one DOF go to different layers
+            out[:, targets] += self.jacobian_values[:, entries]
+        return out.reshape((self.n_frames,) + shape)
 
     def transpose_product(self, force: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
         """(N, nv) Jᵀ f for f (N, paths in ``rows``): the generalized force is −Jᵀ f for tensions f."""
@@ -207,7 +210,7 @@ class PathSet:
         #: (path, DOF) of every entry of ``PathBatch.jacobian_values``.
         self.jacobian_pattern = (path_of, column_of)
         self._n_entries = len(path_of)
-        self._scatters: dict[tuple, tuple[sparse.csr_matrix, tuple[int, int]]] = {}
+        self._scatters: dict[tuple, tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int]]] = {}
 
     def _band_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """The moving segments grouped by the columns of their band, for :meth:`evaluate_batch`.
@@ -237,8 +240,12 @@ class PathSet:
                         np.array(cols, dtype=int)))
         return out
 
-    def _scatter(self, rows: slice, columns: np.ndarray | None) -> tuple[sparse.csr_matrix, tuple[int, int]]:
-        """The sparse map from Jacobian entries to a dense (paths in rows) × columns block (cached)."""
+    def _scatter(self, rows: slice, columns: np.ndarray | None) -> tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int]]:
+        """Where the Jacobian entries go in a dense (paths in rows) × columns block (cached).
+
+        Layers of (entries, flat targets), the targets of one layer distinct: the k-th entry of
+        a (path, DOF) pair goes to layer k, so each layer is one gather and one scatter-add.
+        """
         start, stop, _ = rows.indices(self.n_paths)
         nv = self.model.nv
         columns = np.arange(nv) if columns is None else np.asarray(columns, dtype=int)
@@ -249,9 +256,12 @@ class PathSet:
             path, column = self.jacobian_pattern
             keep = np.flatnonzero((path >= start) & (path < stop) & (position[column] >= 0))
             target = (path[keep] - start) * len(columns) + position[column[keep]]
-            shape = (stop - start, len(columns))
-            self._scatters[key] = (sparse.csr_matrix((np.ones(len(keep)), (keep, target)),
-                                                     shape=(self._n_entries, shape[0] * shape[1])), shape)
+            order = np.argsort(target, kind="stable")
+            ranked = target[order]
+            first = np.r_[True, ranked[1:] != ranked[:-1]]
+            layer = np.arange(len(order)) - np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))
+            layers = [(keep[order[layer == k]], ranked[layer == k]) for k in range(int(layer.max(initial=-1)) + 1)]
+            self._scatters[key] = (layers, (stop - start, len(columns)))
         return self._scatters[key]
 
     @property
