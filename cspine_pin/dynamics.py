@@ -136,35 +136,40 @@ class InverseDynamics:
         vf = np.empty(fm.nv)
         af = np.empty(fm.nv)
         fext = [pin.Force.Zero() for _ in range(fm.njoints)]
+        # the base's state in its own frame, every frame at once; one quaternion when the trunk is still
+        quat = np.array([pin.Quaternion(r).coeffs() for r in (rt[:1] if rt.strides[0] == 0 else rt)])
+        omega_b = np.einsum("nji,nj->ni", rt, omega)
+        lin_b = np.einsum("nji,nj->ni", rt, lin)
+        alpha_b = np.einsum("nji,nj->ni", rt, alpha)
+        spatial = np.empty((len(self.level_joints), 6))
+        qf[:3] = 0.0
+        # Base velocity in the base frame.  The T1 origin's own velocity is set to zero: the
+        # loads do not depend on it (Galilean invariance), and with it zero Pinocchio's
+        # spatial acceleration of the base equals the classical one.
+        vf[:3] = 0.0
         for i in range(n):
-            r = rt[i]
-            qf[:3] = 0.0
-            qf[3:7] = pin.Quaternion(r).coeffs()
+            qf[3:7] = quat[0] if len(quat) == 1 else quat[i]
             qf[7:] = q[i]
-            # Base velocity in the base frame.  The T1 origin's own velocity is set to zero: the
-            # loads do not depend on it (Galilean invariance), and with it zero Pinocchio's
-            # spatial acceleration of the base equals the classical one.
-            vf[:3] = 0.0
-            vf[3:6] = r.T @ omega[i]
+            vf[3:6] = omega_b[i]
             vf[6:] = v[i]
-            af[:3] = r.T @ lin[i]
-            af[3:6] = r.T @ alpha[i]
+            af[:3] = lin_b[i]
+            af[3:6] = alpha_b[i]
             af[6:] = a[i]
             if has_ext:
                 fl, ml = f_ext[i], m_ext[i]
                 if external_frame != "skull":
                     pin.framesForwardKinematics(fm, d, qf)
                     r_skull = d.oMi[self.skull_joint].rotation
-                    to_skull = r_skull.T if external_frame == "world" else r_skull.T @ r
+                    to_skull = r_skull.T if external_frame == "world" else r_skull.T @ rt[i]
                     fl, ml = to_skull @ fl, to_skull @ ml
                 fext[self.skull_joint] = pin.Force(fl, ml + np.cross(p_ext[i], fl))
                 tau_f = pin.rnea(fm, d, qf, vf, af, fext)
             else:
                 tau_f = pin.rnea(fm, d, qf, vf, af)
             tau[i] = tau_f[6:]
-            for k, j in enumerate(self.level_joints):
-                force[i, k] = d.f[j].linear
-                moment[i, k] = d.f[j].angular
+            joint_forces = d.f
+            spatial[:] = [joint_forces[j].vector for j in self.level_joints]
+            force[i], moment[i] = spatial[:, :3], spatial[:, 3:]
         return NetJointLoads(self.neck.levels, force, moment, tau, self.neck.dof_names)
 
 

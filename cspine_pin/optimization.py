@@ -1334,11 +1334,11 @@ def _active_set_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, uppe
     settled = np.zeros(n, dtype=bool)
     iterations = np.zeros(n, dtype=int)
     x = y = z = None
+    free = ~(at_lower | at_upper)
+    schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C_T          # S = C_F diag(1/h_F) C_Fᵀ
     for _ in range(max_iterations):
-        free = ~(at_lower | at_upper)
         x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0)) if has_upper else np.where(at_lower, lower, 0.0)
-        # S y = −C_F (c_F / h_F) − (d − C_B x_B),  S = C_F diag(1/h_F) C_Fᵀ
-        schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C_T
+        # S y = −C_F (c_F / h_F) − (d − C_B x_B)
         y = _solve_many(schur, -(C @ np.where(free, c_over_h, -x_bound)[:, :, None])[..., 0] - d)
         cty = (y[:, None, :] @ C)[:, 0]
         x = np.where(free, -(c + cty) * h_inv, x_bound)
@@ -1356,6 +1356,15 @@ def _active_set_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, uppe
             break
         moving = ~settled
         at_lower[moving], at_upper[moving] = new_lower[moving], new_upper[moving]
+        new_free = ~(at_lower | at_upper)
+        # a few columns join or leave the free set: S changes by their outer products
+        frame, column = np.nonzero(new_free != free)
+        cols = C[frame, :, column]                                       # (changes, k)
+        weight = np.where(new_free[frame, column], 1.0, -1.0) * h_inv[frame, column]
+        if frame.size:                          # pairs come frame by frame (row-major): sum per frame
+            starts = np.flatnonzero(np.r_[True, frame[1:] != frame[:-1]])
+            schur[frame[starts]] += np.add.reduceat((cols * weight[:, None])[:, :, None] * cols[:, None, :], starts)
+        free = new_free
     settled &= np.isfinite(y).all(axis=1)
     kkt = np.full((n, 3), np.inf)
     if settled.any():

@@ -91,8 +91,11 @@ class PathBatch:
         """
         layers, shape = self.paths._scatter(rows, columns)
         out = np.zeros((self.n_frames, shape[0] * shape[1]))
-        for entries, targets in layers:      # a path's entries on one DOF go to different layers
-            out[:, targets] += self.jacobian_values[:, entries]
+        for k, (entries, targets) in enumerate(layers):     # a path's entries on one DOF: different layers
+            if k == 0:
+                out[:, targets] = self.jacobian_values[:, entries]
+            else:
+                out[:, targets] += self.jacobian_values[:, entries]
         return out.reshape((self.n_frames,) + shape)
 
     def transpose_product(self, force: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
@@ -188,15 +191,21 @@ class PathSet:
         cols = s_idx * nv + k_idx
         self._band_sum = sparse.csr_matrix((self.band[self._moving][s_idx, k_idx], (rows, cols)),
                                            shape=(len(self.names) * nv, len(self._moving) * nv))
-        moving_paths = self.seg_path[self._moving]
-        self._moving_sum = sparse.csr_matrix((np.ones(len(self._moving)), (moving_paths, np.arange(len(self._moving)))),
-                                             shape=(len(self.names), len(self._moving)))
         fixed = np.setdiff1d(np.arange(len(self.seg_path)), self._moving)
         fixed_len = np.linalg.norm(self.point_local[self.seg_b[fixed]] - self.point_local[self.seg_a[fixed]], axis=1)
         self._fixed_length_m = np.bincount(self.seg_path[fixed], weights=fixed_len, minlength=len(self.names))
         self._points = np.empty((3, len(points)))
         self.data = model.createData()
         self._batch_groups = self._band_groups()
+        # evaluate_batch takes the moving segments group after group, their signs folded in
+        self._batch_segments = self._moving[np.concatenate([g[0] for g in self._batch_groups])] \
+            if self._batch_groups else np.zeros(0, dtype=int)
+        self._batch_sign = np.concatenate([g[2] for g in self._batch_groups]) if self._batch_groups else np.zeros(0)
+        bounds = np.cumsum([0] + [len(g[0]) for g in self._batch_groups])
+        self._batch_slices = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        self._batch_sum = sparse.csr_matrix((np.ones(len(self._batch_segments)),
+                                             (self.seg_path[self._batch_segments], np.arange(len(self._batch_segments)))),
+                                            shape=(len(self.names), len(self._batch_segments)))
         # the Jacobian's entries, block after block (segment-major within a block), and the
         # sparse sums that turn them into path rows, DOF columns or dense blocks
         entry_path, entry_column, self._group_entries = [], [], []
@@ -330,41 +339,41 @@ class PathSet:
         n, nv = len(q), self.model.nv
         v = np.zeros((n, nv)) if v is None else np.atleast_2d(np.asarray(v, dtype=float))
         d = self.data
-        n_bodies = len(self.body_ids)
-        rot = np.empty((n, n_bodies, 3, 3))
-        trans = np.empty((n, n_bodies, 3))
+        homogeneous = np.empty((n, len(self.body_ids), 4, 4))
+        bodies = self.body_ids
         jac0 = np.empty((n, 6, nv))
         for i in range(n):                              # Pinocchio's C++: one pass per frame
             jac0[i] = pin.computeJointJacobians(self.model, d, q[i])
             placements = d.oMi
-            for k, j in enumerate(self.body_ids):       # the bodies (9), not the points
-                placement = placements[j]
-                rot[i, k] = placement.rotation
-                trans[i, k] = placement.translation
+            homogeneous[i] = [placements[j].homogeneous for j in bodies]    # the bodies (9), not the points
+        rot, trans = homogeneous[:, :, :3, :3], homogeneous[:, :, :3, 3]
         # coordinate-major layout (xyz, points, frames): gathers and products run on contiguous rows
         p = np.empty((3, len(self.point_joint), n))
         for k, (j, lo, hi, local) in enumerate(self._groups):
             world = (rot[:, k].reshape(3 * n, 3) @ local).reshape(n, 3, hi - lo)     # R p, every frame
             p[:, lo:hi] = world.transpose(1, 2, 0) + trans[:, k].T[:, None, :]
-        m = self._moving
+        m = self._batch_segments
         pb = np.take(p, self._gb[m], axis=1)
         delta = pb - np.take(p, self._ga[m], axis=1)
         seg_len = np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
         # segments inside one body have their constant length
-        length = self._fixed_length_m[:, None] + self._moving_sum @ seg_len
+        length = self._fixed_length_m[:, None] + self._batch_sum @ seg_len
         u = delta / seg_len
         # rows: u (3) and p_b × u (3) per segment, against J⁰'s linear and angular rows.
-        arm = np.empty((6, len(m), n))
-        arm[:3] = u
-        arm[3] = pb[1] * u[2] - pb[2] * u[1]
-        arm[4] = pb[2] * u[0] - pb[0] * u[2]
-        arm[5] = pb[0] * u[1] - pb[1] * u[0]
-        arm_by_frame = arm.transpose(2, 1, 0)
+        u *= self._batch_sign[:, None]
+        # (segments, frames, 6): each frame's (segments × 6) block is a strided matrix BLAS takes as is
+        arm = np.empty((len(m), n, 6))
+        arm[:, :, 0], arm[:, :, 1], arm[:, :, 2] = u
+        arm[:, :, 3] = pb[1] * u[2] - pb[2] * u[1]
+        arm[:, :, 4] = pb[2] * u[0] - pb[0] * u[2]
+        arm[:, :, 5] = pb[0] * u[1] - pb[1] * u[0]
+        arm_by_frame = arm.transpose(1, 0, 2)
         values = np.empty((n, self._n_entries))
         velocity = np.zeros((n, self.n_paths))
-        for (members, paths, sign, cols), (lo, hi) in zip(self._batch_groups, self._group_entries):
+        for (members, paths, sign, cols), (lo, hi), rows in zip(self._batch_groups, self._group_entries,
+                                                                self._batch_slices):
             block = values[:, lo:hi].reshape(n, len(members), len(cols))             # a view
-            np.matmul(arm_by_frame[:, members] * sign[:, None], jac0[:, :, cols], out=block)
+            np.matmul(arm_by_frame[:, rows], jac0[:, :, cols], out=block)
             velocity[:, paths] += (block @ v[:, cols, None])[..., 0]                  # paths unique here
         return PathBatch(self, length.T, velocity, values, p)
 
