@@ -1367,7 +1367,9 @@ def _active_set_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, uppe
         free = new_free
     settled &= np.isfinite(y).all(axis=1)
     kkt = np.full((n, 3), np.inf)
-    if settled.any():
+    if settled.all():                          # the usual case: no copies of C
+        kkt = kkt_residuals_batch(h * x + c, C, d, lower, upper, x, y, z)
+    elif settled.any():
         kkt[settled] = kkt_residuals_batch(h[settled] * x[settled] + c[settled], C[settled], d[settled], lower, upper,
                                            x[settled], y[settled], z[settled])
     accepted = settled & (kkt.max(axis=1) <= min(_DIRECT_KKT_TOLERANCE, tolerance))
