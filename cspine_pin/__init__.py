@@ -7,11 +7,17 @@ An implementation on Pinocchio of the EMG-driven whole-cervical-spine model of t
 * :func:`posture_from_angles`, :func:`posture_from_rotations`, :func:`rates` - kinematics;
 * :class:`InverseDynamics`, :func:`inverse_dynamics` - net joint loads at every level;
 * :class:`Anatomy` - muscles, ligaments and discs with their via-point paths (:class:`PathSet`);
-* :class:`Trial`, readers and writers, :func:`process_emg`, :func:`map_to_muscles` - trial input.
+* :class:`Trial`, readers and writers, :func:`process_emg`, :func:`map_to_muscles` - trial input;
+* :class:`Solver`, :data:`SOLVERS` - the indeterminacy solvers (eq 3.29-3.31);
+* :func:`run_trial` → :class:`TrialResult` - compression and shear at every level, frame by frame;
+* :func:`run_batch`, :func:`read_manifest` - a cohort on Dask;
+* :class:`SyntheticSubject` - the thesis's protocol on a synthetic subject; :func:`run_demo`.
 """
 
 from .activation import ACTIVATION_MODELS, activation_model, critically_damped_lowpass
 from .anatomy import Anatomy, capacity_Nm, muscle_summary
+from .batch import read_manifest, run_batch
+from .demo import run_demo
 from .dynamics import InverseDynamics, NetJointLoads, inverse_dynamics
 from .emg import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci_falconer_winter, cci_rudolph,
                   map_to_muscles, process_emg)
@@ -22,9 +28,12 @@ from .io import (C3dData, read_angles_csv, read_c3d, read_emg_csv, read_trial_cs
 from .kinematics import (head_thorax_angles, posture_from_angles, posture_from_rotations, rates,
                          rotation_from_angles)
 from .model import DOFS, NeckModel
+from .optimization import SOLVERS, Solver, SolverResult, solve
 from .paths import PathPoint, PathSet
+from .pipeline import NeckEvaluator, TrialResult, run_trial
 from .range_of_motion import LEVELS
 from .scaling import segment_scale_factors
+from .synthetic import SyntheticSubject
 from .trial import Subject, Trial
 
 __version__ = "0.1.0"
@@ -32,10 +41,10 @@ __version__ = "0.1.0"
 __all__ = [
     "ACTIVATION_MODELS", "Anatomy", "C3dData", "ChannelActivation", "ConvergenceError", "CspinePinError", "DOFS",
     "EmgMap", "EmgRecording", "InvalidInputError", "InverseDynamics", "LEVELS", "ModelBuildError",
-    "MuscleActivation", "NeckModel", "NetJointLoads", "OutOfRangeOfMotionError", "PathPoint", "PathSet", "Subject",
-    "Trial", "activation_model", "capacity_Nm", "cci_falconer_winter", "cci_rudolph", "critically_damped_lowpass",
+    "MuscleActivation", "NeckEvaluator", "NeckModel", "NetJointLoads", "OutOfRangeOfMotionError", "PathPoint",
+    "PathSet", "SOLVERS", "Solver", "SolverResult", "Subject", "SyntheticSubject", "Trial", "TrialResult", "activation_model", "capacity_Nm", "cci_falconer_winter", "cci_rudolph", "critically_damped_lowpass",
     "head_thorax_angles", "inverse_dynamics", "map_to_muscles", "muscle_summary", "posture_from_angles",
     "posture_from_rotations", "process_emg", "rates", "read_angles_csv", "read_c3d", "read_emg_csv",
-    "read_trial_csv", "rotation_from_angles", "segment_scale_factors", "trial_from_c3d", "write_c3d",
-    "write_trial_c3d",
+    "read_manifest", "read_trial_csv", "rotation_from_angles", "run_batch", "run_demo", "run_trial",
+    "segment_scale_factors", "solve", "trial_from_c3d", "write_c3d", "write_trial_c3d",
 ]

@@ -438,6 +438,100 @@ def _run_parser(sub) -> None:
     p.set_defaults(func=_run)
 
 
+# --- cspine batch ----------------------------------------------------------------------------------
+def _batch(args: argparse.Namespace) -> int:
+    from .batch import run_batch
+
+    undriven, undriven_value = _undriven(args)
+
+    def started(counts: dict[str, int]) -> None:
+        todo = counts["trials"] - counts["skipped"]
+        why = ", ".join(f"{counts[k]} {label}" for k, label in (("new", "new"), ("failed", "failed before"),
+                        ("changed", "changed since their run"), ("forced", "forced")) if counts[k])
+        print(f"{counts['trials']} trials: {counts['skipped']} already done, {todo} to run" + (f" ({why})" if why
+              else ""), flush=True)
+
+    options = {"soft": True} if args.soft else {}
+    result = run_batch(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
+                       solver=args.solver, undriven=undriven, undriven_value=undriven_value, exact=args.exact,
+                       force=args.force, progress=sys.stderr.isatty(), on_start=started, **options)
+    print(f"{len(result.done)} done, {len(result.skipped)} skipped, {len(result.failed)} failed in "
+          f"{result.seconds:.1f} s; wrote {Path(args.out) / 'summary.csv'} and {Path(args.out) / 'batch.csv'}")
+    unsolved = result.unsolved
+    if unsolved:
+        print(f"cspine batch: {len(unsolved)} trials have unsolved frames (their loads are NaN; see solved_fraction "
+              f"in batch.csv): {', '.join(unsolved)}", file=sys.stderr)
+    for trial in result.failed:
+        print(f"cspine batch: {trial} failed: {result.errors[trial]}", file=sys.stderr)
+    return 1 if result.failed else 0
+
+
+def _batch_parser(sub) -> None:
+    from .emg import UNDRIVEN_RULES
+    from .optimization import SOLVERS
+
+    p = sub.add_parser("batch", help="every trial of a manifest, in parallel on Dask",
+                       description="Run every trial of a manifest (CSV, one row per trial: its files and "
+                                   "conditions; see docs/manifest.md) on a local Dask cluster or a running "
+                                   "scheduler.  Each trial's outputs are written as it finishes, to "
+                                   "DIR/trials/<trial>/ (result.nc, summary.csv over the hold window; error.txt "
+                                   "when it failed); at the end DIR/summary.csv (every finished trial with its "
+                                   "conditions) and DIR/batch.csv (status, error and seconds per trial).  A rerun "
+                                   "skips the trials already done and retries the failed ones.",
+                       epilog="Exit status: 0 every trial done (or done before); 1 some trials failed (the others' "
+                              "outputs are written; each failure on stderr and in batch.csv); 2 bad manifest or "
+                              "option, nothing run.")
+    p.add_argument("manifest", metavar="MANIFEST.csv", help="the manifest; its paths are relative to its directory")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory (a rerun into it resumes)")
+    g = p.add_argument_group("where the trials run")
+    g.add_argument("--workers", metavar="N", type=int, help="worker processes of the local cluster (default: one per "
+                                                            "CPU); 0 runs the trials in this process, one by one")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786) instead of a "
+                                                          "local cluster; its workers must see the same paths")
+    g.add_argument("--force", action="store_true", help="rerun the trials already done too")
+    g = p.add_argument_group("solver (the manifest's solver, undriven and undriven_value columns override these "
+                             "per trial)")
+    g.add_argument("--solver", default="emg_assisted", help=f"one of {', '.join(SOLVERS)} (default emg_assisted)")
+    g.add_argument("--undriven", metavar="RULE", help=f"muscles no channel drives: {', '.join(UNDRIVEN_RULES)} "
+                                                      "(default the map's: passive, the thesis's)")
+    g.add_argument("--undriven-value", metavar="X", type=float, help="activation of undriven muscles, fraction "
+                                                                     "of MVE (implies --undriven constant)")
+    g.add_argument("--soft", action="store_true", help="on an infeasible frame minimise the moment residual, "
+                                                       "then the cost (status soft; its loads stay NaN)")
+    g.add_argument("--exact", action="store_true", help="refine the posture so the skull orientation is exact")
+    p.set_defaults(func=_batch)
+
+
+# --- cspine demo -----------------------------------------------------------------------------------
+def _demo(args: argparse.Namespace) -> int:
+    from .demo import report, run_demo
+
+    result = run_demo(args.out, quick=args.quick, workers=args.workers, seed=args.seed,
+                      progress=sys.stderr.isatty(), log=lambda line: print(line, flush=True))
+    print()
+    print(report(result))
+    return 1 if result.failed else 0
+
+
+def _demo_parser(sub) -> None:
+    p = sub.add_parser("demo", help="a synthetic subject through the thesis's protocol, end to end",
+                       description="Make a synthetic subject (cspine_pin.synthetic: 50th-percentile male, markers "
+                                   "at 50 Hz, raw EMG at 1500 Hz on the ten channels of section 4.2.1, MVE trials), "
+                                   "write its trials as C3D files with a manifest (DIR/data), run them through "
+                                   "cspine batch on Dask (DIR/batch: per-trial NetCDF), write DIR/summary.csv "
+                                   "(trial, posture, helmet, level, compression_N, ap_shear_N, ml_shear_N: medians "
+                                   "over each hold) and DIR/figures, print C5-C6 compression by helmet and posture "
+                                   "and check the thesis's qualitative findings on it.",
+                       epilog="Exit status: 0 every trial analysed (a finding the numbers do not show is printed "
+                              "as NOT MET); 1 some trials failed.")
+    p.add_argument("--out", metavar="DIR", default="cspine-demo", help="output directory (default ./cspine-demo)")
+    p.add_argument("--quick", action="store_true", help="neutral and 45° flexion under every helmet, once "
+                                                        "(8 trials, under a minute) instead of the 84 trials")
+    p.add_argument("--workers", metavar="N", type=int, help="Dask worker processes (default one per CPU)")
+    p.add_argument("--seed", type=int, default=0, help="the synthetic subject's seed (default 0)")
+    p.set_defaults(func=_demo)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cspine", description="cspine-pin: loads inside the neck, "
                      "skull to T1, from head-thorax motion and EMG.")
@@ -454,7 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--moment-arms", action="store_true", help="add moment arms (mm) and capacity (N·m)")
     p.set_defaults(func=_info)
+    _demo_parser(sub)
     _run_parser(sub)
+    _batch_parser(sub)
     p = sub.add_parser("bench", help="time the per-frame pipeline against the thesis's method",
                        description="Time run_trial on the default model with a synthetic slow head movement and "
                                    "normalised EMG on the ten thesis channels (emg_assisted, undriven muscles at "
@@ -479,8 +575,13 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"cspine: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    from threadpoolctl import threadpool_limits
+
     try:
-        return args.func(args)
+        # the per-frame matrices are small: BLAS threads only contend (a 2-thread OpenBLAS made the
+        # synthetic subject's solves several times slower); batch workers are pinned the same way
+        with threadpool_limits(limits=1):
+            return args.func(args)
     except ConvergenceError as exc:
         print(f"cspine {args.command}: solver failure: {_one_line(exc)}", file=sys.stderr)
         return 3

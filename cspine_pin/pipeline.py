@@ -278,6 +278,21 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
             benchmarks: finite-difference tendon-excursion Jacobians and scipy's generic solver
             (optimization.reference_solve) on every frame, no warm start.
     """
+    from threadpoolctl import threadpool_limits
+
+    # the frames' matrices are small (24 × 220): more BLAS threads would only contend
+    with threadpool_limits(limits=1):
+        return _run_trial(model, trial, solver, anatomy=anatomy, exact=exact, cutoff_hz=cutoff_hz,
+                          activation_model=activation_model, exclude_channels=exclude_channels, undriven=undriven,
+                          undriven_value=undriven_value, rom_tolerance_deg=rom_tolerance_deg, muscles=muscles,
+                          ligaments=ligaments, discs=discs, progress=progress, evaluator=evaluator,
+                          reference=reference, **solver_options)
+
+
+def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None, exact: bool, cutoff_hz: float | None,
+               activation_model: str, exclude_channels: Sequence[str], undriven: str | None,
+               undriven_value: float | None, rom_tolerance_deg: float, muscles: bool, ligaments: bool, discs: bool,
+               progress: bool, evaluator: NeckEvaluator | None, reference: bool, **solver_options) -> TrialResult:
     import xarray as xr
 
     from .kinematics import posture_from_angles, rates

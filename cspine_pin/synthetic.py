@@ -70,6 +70,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
+from scipy.optimize import lsq_linear
 from scipy.signal import butter, sosfilt
 
 from .emg import ChannelActivation, EmgMap, EmgRecording, mve_peaks, resample_to_frames
@@ -78,7 +79,7 @@ from .files import write_atomically
 from .io import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
 from .kinematics import partition, posture_from_angles, rot_z, rotation_from_angles
 from .model import NeckModel, helmet_names
-from .optimization import Workspace, reference_solve, static_optimization
+from .optimization import Workspace, static_optimization
 from .pipeline import NeckEvaluator
 from .range_of_motion import ROTATIONS
 from .trial import MARKERS, Subject, Trial, markers_from_rotations
@@ -138,11 +139,19 @@ LOAD_CELL_COLUMNS: tuple[str, ...] = ("time_s", "fx_N", "fy_N", "fz_N")
 #: Columns of manifest.csv (posture trials) and mvc_manifest.csv (MVC trials); paths are relative
 #: to the manifest's directory, several MVE files separated by ";".
 MANIFEST_COLUMNS: tuple[str, ...] = ("trial", "subject", "posture", "helmet", "repetition", "c3d", "angles", "emg",
-                                     "mve", "percentile", "sex", "rate_hz", "emg_rate_hz", "hold_start_s",
+                                     "mve", "percentile", "sex", "angles_rate", "emg_rate", "hold_start_s",
                                      "hold_end_s")
 MVC_MANIFEST_COLUMNS: tuple[str, ...] = MANIFEST_COLUMNS + ("exertion", "force", "force_frame", "load_point_x_m",
                                                             "load_point_y_m", "load_point_z_m")
 FORMATS: tuple[str, ...] = ("c3d", "csv")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Unsolved:
+    """A frame of the truth no solver finished: its least-squares forces."""
+
+    force_N: np.ndarray
+    status: str = "infeasible"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -440,7 +449,12 @@ class SyntheticSubject:
         try:
             return static_optimization(*args, workspace=None, **options)
         except ConvergenceError:
-            return reference_solve("static_optimization", *args, **options)
+            pass
+        # the truth of a frame no solver finishes (seen at ext30 with a helmet: phase 1's KKT check
+        # fails): the bounded least-squares forces, reported as not solved.  scipy's generic
+        # solvers were tried here and took minutes for one frame
+        x = lsq_linear(A * f_max, b - A @ passive, bounds=(lower, upper), method="bvls", lsq_solver="exact").x
+        return _Unsolved(passive + f_max * np.clip(x, lower, upper))
 
     def _truth(self, A: np.ndarray, b: np.ndarray, passive: np.ndarray, capacity: np.ndarray, f_max: np.ndarray,
                workspace: Workspace, soft: bool = True) -> tuple[np.ndarray, str]:
@@ -819,7 +833,10 @@ class ManifestRecord:
         row = {"trial": self.trial, "subject": self.subject, "posture": self.posture, "helmet": self.helmet,
                "repetition": str(self.repetition), "c3d": rel(self.c3d), "angles": rel(self.angles),
                "emg": rel(self.emg), "mve": ";".join(rel(p) for p in self.mve), "percentile": f"{self.percentile:g}",
-               "sex": self.sex, "rate_hz": f"{self.rate_hz:g}", "emg_rate_hz": f"{self.emg_rate_hz:g}",
+               "sex": self.sex,
+               # a C3D file carries its own rates (and cspine batch refuses rates beside one)
+               "angles_rate": "" if self.c3d else f"{self.rate_hz:g}",
+               "emg_rate": "" if self.c3d else f"{self.emg_rate_hz:g}",
                "hold_start_s": f"{self.hold_start_s:g}", "hold_end_s": f"{self.hold_end_s:g}"}
         if self.kind == "mvc":
             x, y, z = self.load_point_in_skull_m
@@ -1003,7 +1020,7 @@ def read_manifest(path: str | Path) -> list[ManifestRecord]:
         records.append(ManifestRecord(row["trial"], row["subject"], row["posture"], row["helmet"],
                                       int(row["repetition"]), p(row["c3d"]), p(row["angles"]), p(row["emg"]),
                                       tuple(p(m) for m in row["mve"].split(";") if m), float(row["percentile"]),
-                                      row["sex"], float(row["rate_hz"]), float(row["emg_rate_hz"]),
+                                      row["sex"], float(row["angles_rate"] or RATE_HZ), float(row["emg_rate"] or EMG_RATE_HZ),
                                       float(row["hold_start_s"]), float(row["hold_end_s"]), **extra))
     return records
 

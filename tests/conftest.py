@@ -3,8 +3,12 @@
 import functools
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 from cspine_pin import NeckModel
+
+# the model's matrices are small: one BLAS thread, as the command line and run_trial use
+threadpool_limits(limits=1)
 
 
 @functools.lru_cache(maxsize=None)

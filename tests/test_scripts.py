@@ -24,3 +24,11 @@ def run_script(name, argv, capsys):
 def test_bench_paths_smoke(capsys):
     out = json.loads(run_script("bench_paths", ["--frames", "20", "--json"], capsys))
     assert out["elements"] > 600 and out["ms_per_frame"] > 0 and out["speedup"] > 1
+
+
+def test_bench_batch_smoke(capsys, tmp_path):
+    out = json.loads(run_script("bench_batch", ["--trials", "2", "--seconds", "0.2", "--workers", "1", "--dir",
+                                                str(tmp_path), "--json"], capsys))
+    (run,) = out["runs"]
+    assert run["workers"] == 1 and run["trials"] == 2 and run["trials_per_s"] > 0 and run["ratio"] == 1.0
+    assert run["solved_fraction"] == 1.0 and list(tmp_path.iterdir()) == []

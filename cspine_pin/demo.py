@@ -1,0 +1,263 @@
+"""`cspine demo`: a synthetic subject through the thesis's protocol, end to end (§4.2.1, chapter 5).
+
+One command shows the tool working before a user brings their own data:
+
+1. a :class:`~cspine_pin.synthetic.SyntheticSubject` (50th-percentile male, a seed) performs the
+   protocol of §4.2.1 — 7 postures × 4 helmet conditions × 3 repetitions, 84 trials; ``quick``:
+   neutral and 45° flexion under every helmet, once — written as C3D files with their MVE trials
+   and a manifest (``DIR/data``), as a laboratory would hand them over;
+2. the manifest goes through :func:`cspine_pin.batch.run_batch` (Dask), the path a user's cohort
+   takes: every file read back by the readers, EMG-assisted optimisation (eq 3.31) frame by
+   frame, per-trial NetCDF under ``DIR/batch/trials``;
+3. ``DIR/summary.csv``: the median compression and shears of every trial's hold, by level
+   (columns trial, posture, helmet, level, compression_N, ap_shear_N, ml_shear_N);
+   ``DIR/figures/``: compression by level and C5-C6 compression by helmet and posture;
+4. the thesis's qualitative findings checked on these numbers (chapter 4-5): compression rises
+   from C0-C1 to C4-C5 and then levels off; 45° flexion about doubles it; at C5-C6 the helmet and
+   the NVG raise it over no helmet and the counterweight does not bring it back down.
+
+Muscles no electrode drives get a constant 2 % of MVE (``UNDRIVEN``): with the thesis's rule
+(passive force only) this model cannot balance the C0-C1 and C1-C2 moments (see
+:mod:`cspine_pin.synthetic`, whose truth uses the same floor).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .exceptions import InvalidInputError
+from .files import write_atomically
+
+#: The thesis's protocol (§4.2.1) and the subset of ``--quick``.
+FULL_POSTURES: tuple[str, ...] = ("neutral", "lat20", "ext30", "flex45", "rot45", "rot45ext30", "rot45flex45")
+QUICK_POSTURES: tuple[str, ...] = ("neutral", "flex45")
+FULL_REPETITIONS = 3
+QUICK_REPETITIONS = 1
+#: The undriven rule of the demo: a constant activation of the muscles no electrode drives.
+UNDRIVEN: dict[str, Any] = {"undriven": "constant", "undriven_value": 0.02}
+#: Columns of the demo's summary.csv.
+SUMMARY_COLUMNS: tuple[str, ...] = ("trial", "posture", "helmet", "level", "compression_N", "ap_shear_N",
+                                    "ml_shear_N")
+#: The level where the helmet findings are read (chapter 5).
+HELMET_LEVEL = "C5-C6"
+
+
+@dataclasses.dataclass(frozen=True)
+class Finding:
+    """One qualitative finding of the thesis, checked on the demo's numbers."""
+
+    claim: str
+    holds: bool
+    detail: str
+
+
+@dataclasses.dataclass
+class DemoResult:
+    """What :func:`run_demo` made: the summary table, the findings and where everything is."""
+
+    out_dir: Path
+    summary: Any                          # pandas DataFrame, SUMMARY_COLUMNS
+    findings: list[Finding]
+    figures: list[Path]
+    failed: list[str]
+    unsolved: list[str]
+    seconds: float
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed and all(f.holds for f in self.findings)
+
+    def table(self, level: str = HELMET_LEVEL):
+        """Median compression (N) at ``level`` over the repetitions: postures × helmets."""
+        s = self.summary
+        sel = s[s["level"] == level]
+        out = sel.pivot_table(index="posture", columns="helmet", values="compression_N", aggfunc="median")
+        helmets = [h for h in ("none", "hOnly", "hNVG", "hCW_NVG") if h in out.columns]
+        postures = [p for p in FULL_POSTURES if p in out.index]
+        return out.loc[postures, helmets]
+
+
+def _median_by(summary, posture: str, helmet: str | None = None):
+    """Median compression per level (Series indexed by level, model order) over trials."""
+    sel = summary[summary["posture"] == posture]
+    if helmet is not None:
+        sel = sel[sel["helmet"] == helmet]
+    return sel.groupby("level", sort=False)["compression_N"].median()
+
+
+def findings(summary, levels: Sequence[str]) -> list[Finding]:
+    """The thesis's qualitative findings (chapter 4, chapter 5) checked on a demo summary.
+
+    * compression rises from C0-C1 to C4-C5 and then levels off (the neutral posture without a
+      helmet): C4-C5 above C0-C1 by at least 25 %, and no level below C4-C5 more than 25 % above it;
+    * 45° flexion about doubles compression: at C4-C5 and C5-C6 the ratio flex45/neutral lies
+      within 1.5-3;
+    * at C5-C6, in every posture run, hOnly and hNVG raise compression over no helmet, and the
+      counterweight takes back less than a third of what the NVG helmet added (the thesis: "compression
+      at this level did not change when the counterweight was added (p = 0.66)", §5.3.2).
+    """
+    out: list[Finding] = []
+    levels = list(levels)
+    neutral = _median_by(summary, "neutral", "none")
+    if neutral.empty or not set(levels) <= set(neutral.index):
+        out.append(Finding("compression rises from C0-C1 to C4-C5 and then levels off", False,
+                           "no neutral trial without a helmet"))
+    else:
+        n = neutral.reindex(levels)
+        top, mid = float(n["C0-C1"]), float(n["C4-C5"])
+        below = n[levels[levels.index("C4-C5") + 1:]]
+        rises = mid >= 1.25 * top
+        levels_off = bool(np.all(below <= 1.25 * mid))
+        out.append(Finding("compression rises from C0-C1 to C4-C5 and then levels off", rises and levels_off,
+                           "neutral, no helmet: " + ", ".join(f"{k} {v:.0f} N" for k, v in n.items())))
+    flex = _median_by(summary, "flex45", "none")
+    if neutral.empty or flex.empty:
+        out.append(Finding("45° flexion about doubles compression", False, "needs neutral and flex45 without a helmet"))
+    else:
+        ratios = {lvl: float(flex[lvl] / neutral[lvl]) for lvl in ("C4-C5", "C5-C6")}
+        out.append(Finding("45° flexion about doubles compression", all(1.5 <= r <= 3.0 for r in ratios.values()),
+                           ", ".join(f"{k} ×{r:.2f}" for k, r in ratios.items())))
+    claim = f"helmets raise {HELMET_LEVEL} compression; the counterweight does not bring it back down"
+    helmets = ("none", "hOnly", "hNVG", "hCW_NVG")
+    sel = summary[summary["level"] == HELMET_LEVEL]
+    table = sel.pivot_table(index="posture", columns="helmet", values="compression_N", aggfunc="median")
+    if not set(helmets) <= set(table.columns) or table[list(helmets)].isna().any().any():
+        out.append(Finding(claim, False, "needs every posture under all four helmet conditions"))
+    else:
+        t = table[list(helmets)]
+        raised = (t["hOnly"] > t["none"]) & (t["hNVG"] > t["none"])
+        # back down: the counterweight takes back a third or more of what the NVG helmet added
+        taken_back = (t["hNVG"] - t["hCW_NVG"]) / (t["hNVG"] - t["none"])
+        holds = bool(raised.all() and (taken_back < 1.0 / 3.0).all())
+        detail = "; ".join(f"{p}: " + ", ".join(f"{h} {t.loc[p, h]:.0f} N" for h in helmets)
+                           + f" (counterweight takes back {100 * taken_back[p]:.0f} % of the NVG helmet's rise)"
+                           for p in t.index)
+        out.append(Finding(claim, holds, detail))
+    return out
+
+
+def _figures(summary, levels: Sequence[str], out_dir: Path) -> list[Path]:
+    """Compression by level (each posture, no helmet) and C5-C6 compression by helmet and posture."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:                                   # the figures need matplotlib
+        return []
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for posture in FULL_POSTURES:
+        med = _median_by(summary, posture, "none")
+        if med.empty:
+            continue
+        med = med.reindex(levels)
+        ax.plot(med.values, range(len(levels)), marker="o", label=posture)
+    ax.set_yticks(range(len(levels)), levels)
+    ax.invert_yaxis()
+    ax.set_xlabel("compression (N), median over the hold")
+    ax.set_title("Compression by level, no helmet")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(out_dir / "compression_by_level.png")
+    write_atomically(paths[-1], lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+
+    sel = summary[summary["level"] == HELMET_LEVEL]
+    table = sel.pivot_table(index="posture", columns="helmet", values="compression_N", aggfunc="median")
+    helmets = [h for h in ("none", "hOnly", "hNVG", "hCW_NVG") if h in table.columns]
+    postures = [p for p in FULL_POSTURES if p in table.index]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    width = 0.8 / max(len(helmets), 1)
+    for k, h in enumerate(helmets):
+        ax.bar(np.arange(len(postures)) + (k - (len(helmets) - 1) / 2) * width, table.loc[postures, h].values,
+               width, label=h)
+    ax.set_xticks(range(len(postures)), postures)
+    ax.set_ylabel(f"{HELMET_LEVEL} compression (N)")
+    ax.set_title(f"{HELMET_LEVEL} compression by posture and helmet")
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    paths.append(out_dir / "c5_c6_by_helmet.png")
+    write_atomically(paths[-1], lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return paths
+
+
+def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = None, seed: int = 0,
+             hold_s: float = 15.0, progress: bool = False, log: Callable[[str], None] = lambda s: None) -> DemoResult:
+    """Make a synthetic subject, run its protocol, write the outputs, check the findings.
+
+    Args:
+        out_dir: where everything goes (``data/``, ``batch/``, ``summary.csv``, ``figures/``).
+        quick: neutral and flex45 under every helmet, once (8 trials) instead of the 84 trials.
+        workers: Dask worker processes for the analysis (default: one per CPU).
+        seed: the synthetic subject's seed (the same seed, the same data, bitwise).
+        hold_s: the hold at each target (15 s in §4.2.1; shorter for tests).
+        progress: progress bars; log: called with one line per step.
+    """
+    import pandas as pd
+
+    from .batch import run_batch
+    from .synthetic import SyntheticSubject, write
+
+    started = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    postures = QUICK_POSTURES if quick else FULL_POSTURES
+    repetitions = QUICK_REPETITIONS if quick else FULL_REPETITIONS
+    subject = SyntheticSubject(seed=seed)
+    helmets = ("none", "hOnly", "hNVG", "hCW_NVG")
+    n_trials = len(postures) * len(helmets) * repetitions
+    log(f"synthetic subject {subject.name} (seed {seed}): {n_trials} trials "
+        f"({len(postures)} postures × {len(helmets)} helmets × {repetitions}) → {out / 'data'}")
+    trials = subject.protocol(postures, helmets, repetitions, hold_s=hold_s)
+    if progress:
+        from tqdm import tqdm
+        trials = tqdm(trials, total=n_trials, desc="synthetic trials", unit="trial", leave=False)
+    write(out / "data", trials, format="c3d")
+    manifest = out / "data" / "manifest.csv"
+    log(f"analysis: {manifest} → {out / 'batch'}")
+    batch = run_batch(manifest, out / "batch", workers=workers, progress=progress, **UNDRIVEN)
+    combined = pd.read_csv(out / "batch" / "summary.csv")
+    summary = combined[list(SUMMARY_COLUMNS)].copy()
+    write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))
+    from .model import NeckModel
+    levels = NeckModel.build().levels
+    figs = _figures(summary, levels, out / "figures")
+    result = DemoResult(out, summary, findings(summary, levels), figs, list(batch.failed), list(batch.unsolved),
+                        time.perf_counter() - started)
+    return result
+
+
+def report(result: DemoResult) -> str:
+    """The demo's printout: C5-C6 compression by helmet and posture, the findings, the files."""
+    lines = [f"{HELMET_LEVEL} compression (N), median over the hold and the repetitions:", ""]
+    table = result.table()
+    lines.append(table.to_string(float_format=lambda v: f"{v:7.0f}"))
+    lines.append("")
+    lines.append("The thesis's findings on these numbers:")
+    for f in result.findings:
+        lines.append(f"  [{'ok' if f.holds else 'NOT MET'}] {f.claim}: {f.detail}")
+    if result.failed:
+        lines.append(f"failed trials: {', '.join(result.failed)} (see {result.out_dir / 'batch' / 'batch.csv'})")
+    if result.unsolved:
+        lines.append(f"trials with unsolved frames (their loads NaN there): {', '.join(result.unsolved)}")
+    lines.append("")
+    lines.append(f"summary: {result.out_dir / 'summary.csv'}; per-trial NetCDF: {result.out_dir / 'batch' / 'trials'}")
+    if result.figures:
+        lines.append("figures: " + ", ".join(str(p) for p in result.figures))
+    else:
+        lines.append("figures: none (install matplotlib for them)")
+    lines.append(f"{len(result.summary['trial'].unique())} trials in {result.seconds:.0f} s")
+    return "\n".join(lines)
+
+
+__all__ = ["DemoResult", "Finding", "findings", "report", "run_demo"]

@@ -1,0 +1,103 @@
+"""`cspine demo` and cspine_pin.demo: the synthetic protocol end to end, its outputs and findings.
+
+One quick demo (neutral and 45° flexion under every helmet, 3-s holds, analysed in this process)
+is shared by the module; the full protocol's timing is a figure in the README, not a test.
+"""
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from cspine_pin import NeckModel
+from cspine_pin.cli import main
+from cspine_pin.demo import SUMMARY_COLUMNS, findings, report, run_demo
+
+LEVELS = list(NeckModel.build().levels)
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    return run_demo(out, quick=True, workers=0, hold_s=3.0)
+
+
+def test_the_quick_demo_writes_its_outputs(demo):
+    out = demo.out_dir
+    summary = pd.read_csv(out / "summary.csv")
+    assert tuple(summary.columns) == SUMMARY_COLUMNS
+    assert sorted(summary["posture"].unique()) == ["flex45", "neutral"]
+    assert sorted(summary["helmet"].unique()) == ["hCW_NVG", "hNVG", "hOnly", "none"]
+    assert len(summary) == 8 * len(LEVELS) and not summary.isna().any().any()
+    assert not demo.failed and not demo.unsolved
+    for trial in summary["trial"].unique():
+        ds = xr.open_dataset(out / "batch" / "trials" / trial / "result.nc")
+        assert bool(ds["solved"].all())
+        # the summary is the median over the hold, as the per-trial results give it
+        hold = ds.sel(time=slice(3.0, 6.0))["joint_load_N"].sel(component="compression").median("time")
+        row = summary[summary["trial"] == trial].set_index("level")["compression_N"]
+        np.testing.assert_allclose(row.loc[LEVELS].values, hold.sel(level=LEVELS).values, atol=0.01)
+        ds.close()
+    assert [p.name for p in demo.figures] == ["compression_by_level.png", "c5_c6_by_helmet.png"]
+    assert all(p.stat().st_size > 10_000 for p in demo.figures)
+    # the data a user would bring: C3D files, their MVE trials and a manifest
+    assert len(list((out / "data").rglob("*.c3d"))) >= 8 and (out / "data" / "manifest.csv").exists()
+
+
+def test_the_report_prints_c5_c6_by_helmet_and_posture(demo):
+    text = report(demo)
+    table = demo.table()
+    assert list(table.columns) == ["none", "hOnly", "hNVG", "hCW_NVG"] and list(table.index) == ["neutral", "flex45"]
+    assert "C5-C6 compression" in text and all(f"{v:7.0f}" in text for v in table.values.ravel())
+    assert all(f.claim in text for f in demo.findings)
+
+
+def test_flexion_about_doubles_compression(demo):
+    table = demo.table()
+    ratio = table.loc["flex45", "none"] / table.loc["neutral", "none"]
+    assert 1.5 <= ratio <= 3.0, f"flex45 / neutral at C5-C6: {ratio:.2f}"
+    assert {f.claim: f.holds for f in demo.findings}["45° flexion about doubles compression"]
+
+
+def test_helmets_raise_c5_c6_compression_and_the_counterweight_does_not_undo_it(demo):
+    table = demo.table()
+    for posture in table.index:
+        c56 = table.loc[posture]
+        assert c56["hOnly"] > c56["none"] and c56["hNVG"] > c56["hOnly"], posture
+        assert c56["hNVG"] - c56["hCW_NVG"] < (c56["hNVG"] - c56["none"]) / 3, posture
+    claim = "helmets raise C5-C6 compression; the counterweight does not bring it back down"
+    assert {f.claim: f.holds for f in demo.findings}[claim]
+
+
+@pytest.mark.xfail(strict=True, reason="issue 6: in the synthetic subject's neutral posture the compression is "
+                                       "nearly flat from C0-C1 to C4-C5 (gravity dominates at 1-3 % MVE) and "
+                                       "still rises below C4-C5")
+def test_compression_rises_to_c4_c5_then_levels_off(demo):
+    claim = "compression rises from C0-C1 to C4-C5 and then levels off"
+    assert {f.claim: f.holds for f in demo.findings}[claim]
+
+
+def test_findings_are_checked_on_the_numbers():
+    """The checks themselves, on a hand-made summary: each holds when the numbers say so, and not otherwise."""
+    rows = []
+    for posture, scale in (("neutral", 1.0), ("flex45", 2.0)):
+        for helmet, extra in (("none", 0.0), ("hOnly", 20.0), ("hNVG", 60.0), ("hCW_NVG", 60.0)):
+            for k, lvl in enumerate(LEVELS):
+                c = scale * (60.0 + 20.0 * min(k, 4)) + extra
+                rows.append(dict(trial=f"{posture}_{helmet}", posture=posture, helmet=helmet, level=lvl,
+                                 compression_N=c, ap_shear_N=0.0, ml_shear_N=0.0))
+    good = pd.DataFrame(rows)
+    assert all(f.holds for f in findings(good, LEVELS))
+    flat = good.copy()
+    flat.loc[flat["posture"] == "flex45", "compression_N"] *= 0.6            # flexion ×1.2 only
+    flat.loc[(flat["helmet"] == "hCW_NVG"), "compression_N"] -= 55.0          # the counterweight takes it all back
+    held = [f.holds for f in findings(flat, LEVELS)]
+    assert held == [True, False, False]
+
+
+def test_demo_has_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "--quick" in out and "--out" in out and "summary.csv" in out
