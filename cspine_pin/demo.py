@@ -16,6 +16,12 @@ One command shows the tool working before a user brings their own data:
    from C0-C1 to C4-C5 and then levels off; 45° flexion about doubles it; at C5-C6 the helmet and
    the NVG raise it over no helmet and the counterweight does not bring it back down.
 
+Postures this model's muscles cannot hold (the synthetic subject's known solution saturates on
+part of the hold: with the reference geometry, 45° of axial rotation strains the C1-C2 ligaments
+beyond what the rotators can balance, and 30° of extension asks more of the upper-cervical
+flexors than they have) are analysed and reported like the others, but named and left out of
+the helmet finding: their loads say nothing about the helmets.
+
 Muscles no electrode drives get a constant 2 % of MVE (``UNDRIVEN``): with the thesis's rule
 (passive force only) this model cannot balance the C0-C1 and C1-C2 moments (see
 :mod:`cspine_pin.synthetic`, whose truth uses the same floor).
@@ -44,6 +50,8 @@ UNDRIVEN: dict[str, Any] = {"undriven": "constant", "undriven_value": 0.02}
 #: Columns of the demo's summary.csv.
 SUMMARY_COLUMNS: tuple[str, ...] = ("trial", "posture", "helmet", "level", "compression_N", "ap_shear_N",
                                     "ml_shear_N")
+#: A posture the synthetic subject "holds" when its known solution balances this fraction of the hold.
+HELD_FRACTION = 0.95
 #: The level where the helmet findings are read (chapter 5).
 HELMET_LEVEL = "C5-C6"
 
@@ -68,6 +76,7 @@ class DemoResult:
     failed: list[str]
     unsolved: list[str]
     seconds: float
+    beyond_capacity: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -91,7 +100,7 @@ def _median_by(summary, posture: str, helmet: str | None = None):
     return sel.groupby("level", sort=False)["compression_N"].median()
 
 
-def findings(summary, levels: Sequence[str]) -> list[Finding]:
+def findings(summary, levels: Sequence[str], exclude: Sequence[str] = ()) -> list[Finding]:
     """The thesis's qualitative findings (chapter 4, chapter 5) checked on a demo summary.
 
     * compression rises from C0-C1 to C4-C5 and then levels off (the neutral posture without a
@@ -101,6 +110,9 @@ def findings(summary, levels: Sequence[str]) -> list[Finding]:
     * at C5-C6, in every posture run, hOnly and hNVG raise compression over no helmet, and the
       counterweight takes back less than a third of what the NVG helmet added (the thesis: "compression
       at this level did not change when the counterweight was added (p = 0.66)", §5.3.2).
+
+    ``exclude``: postures left out of the helmet finding (the demo's: those the synthetic subject
+    cannot hold with this model's muscles, whose loads say nothing about the helmets).
     """
     out: list[Finding] = []
     levels = list(levels)
@@ -125,9 +137,9 @@ def findings(summary, levels: Sequence[str]) -> list[Finding]:
                            ", ".join(f"{k} ×{r:.2f}" for k, r in ratios.items())))
     claim = f"helmets raise {HELMET_LEVEL} compression; the counterweight does not bring it back down"
     helmets = ("none", "hOnly", "hNVG", "hCW_NVG")
-    sel = summary[summary["level"] == HELMET_LEVEL]
+    sel = summary[(summary["level"] == HELMET_LEVEL) & ~summary["posture"].isin(list(exclude))]
     table = sel.pivot_table(index="posture", columns="helmet", values="compression_N", aggfunc="median")
-    if not set(helmets) <= set(table.columns) or table[list(helmets)].isna().any().any():
+    if table.empty or not set(helmets) <= set(table.columns) or table[list(helmets)].isna().any().any():
         out.append(Finding(claim, False, "needs every posture under all four helmet conditions"))
     else:
         t = table[list(helmets)]
@@ -138,11 +150,13 @@ def findings(summary, levels: Sequence[str]) -> list[Finding]:
         detail = "; ".join(f"{p}: " + ", ".join(f"{h} {t.loc[p, h]:.0f} N" for h in helmets)
                            + f" (counterweight takes back {100 * taken_back[p]:.0f} % of the NVG helmet's rise)"
                            for p in t.index)
+        if exclude:
+            detail += f" (left out: {', '.join(exclude)})"
         out.append(Finding(claim, holds, detail))
     return out
 
 
-def _figures(summary, levels: Sequence[str], out_dir: Path) -> list[Path]:
+def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str] = ()) -> list[Path]:
     """Compression by level (each posture, no helmet) and C5-C6 compression by helmet and posture."""
     try:
         import matplotlib
@@ -158,7 +172,9 @@ def _figures(summary, levels: Sequence[str], out_dir: Path) -> list[Path]:
         if med.empty:
             continue
         med = med.reindex(levels)
-        ax.plot(med.values, range(len(levels)), marker="o", label=posture)
+        held = posture not in beyond
+        ax.plot(med.values, range(len(levels)), marker="o", linestyle="-" if held else "--",
+                label=posture if held else f"{posture}* (beyond the model's muscles)")
     ax.set_yticks(range(len(levels)), levels)
     ax.invert_yaxis()
     ax.set_xlabel("compression (N), median over the hold")
@@ -179,9 +195,11 @@ def _figures(summary, levels: Sequence[str], out_dir: Path) -> list[Path]:
     for k, h in enumerate(helmets):
         ax.bar(np.arange(len(postures)) + (k - (len(helmets) - 1) / 2) * width, table.loc[postures, h].values,
                width, label=h)
-    ax.set_xticks(range(len(postures)), postures)
+    ax.set_xticks(range(len(postures)), [p + ("*" if p in beyond else "") for p in postures], rotation=20)
     ax.set_ylabel(f"{HELMET_LEVEL} compression (N)")
     ax.set_title(f"{HELMET_LEVEL} compression by posture and helmet")
+    if any(p in beyond for p in postures):
+        fig.text(0.01, 0.01, "* beyond this model's muscles: the synthetic subject cannot hold it", fontsize=7)
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
@@ -222,7 +240,18 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     if progress:
         from tqdm import tqdm
         trials = tqdm(trials, total=n_trials, desc="synthetic trials", unit="trial", leave=False)
-    write(out / "data", trials, format="c3d")
+    truth_held: dict[str, list[float]] = {}
+
+    def noted(stream):
+        for st in stream:          # how much of the hold the known solution balances (muscles a ≤ 1)
+            truth_held.setdefault(st.posture, []).append(float(np.mean(st.solution_status[st.hold_frames] == "solved")))
+            yield st
+
+    write(out / "data", noted(trials), format="c3d")
+    beyond = [p for p in postures if min(truth_held.get(p, [1.0])) < HELD_FRACTION]
+    if beyond:
+        log(f"beyond this model's muscles (the synthetic subject cannot hold them, see cspine_pin.synthetic): "
+            f"{', '.join(beyond)}")
     manifest = out / "data" / "manifest.csv"
     log(f"analysis: {manifest} → {out / 'batch'}")
     batch = run_batch(manifest, out / "batch", workers=workers, progress=progress, **UNDRIVEN)
@@ -231,9 +260,9 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))
     from .model import NeckModel
     levels = NeckModel.build().levels
-    figs = _figures(summary, levels, out / "figures")
-    result = DemoResult(out, summary, findings(summary, levels), figs, list(batch.failed), list(batch.unsolved),
-                        time.perf_counter() - started)
+    figs = _figures(summary, levels, out / "figures", beyond)
+    result = DemoResult(out, summary, findings(summary, levels, exclude=beyond), figs, list(batch.failed),
+                        list(batch.unsolved), time.perf_counter() - started, beyond)
     return result
 
 
@@ -246,6 +275,10 @@ def report(result: DemoResult) -> str:
     lines.append("The thesis's findings on these numbers:")
     for f in result.findings:
         lines.append(f"  [{'ok' if f.holds else 'NOT MET'}] {f.claim}: {f.detail}")
+    if result.beyond_capacity:
+        lines.append(f"  Postures this model's muscles cannot hold (the synthetic subject's known solution saturates "
+                     f"on part of the hold, so their loads are not comparable with the thesis's): "
+                     f"{', '.join(result.beyond_capacity)}.")
     if result.failed:
         lines.append(f"failed trials: {', '.join(result.failed)} (see {result.out_dir / 'batch' / 'batch.csv'})")
     if result.unsolved:

@@ -3,7 +3,8 @@
     python scripts/bench_paths.py [--frames N] [--json]
 
 Times PathSet.evaluate on the default model's anatomy (muscles and ligaments) over N postures of
-a head movement, on one core, and the thesis's finite-difference reference on a few of them.
+a head movement, on one core, PathSet.evaluate_batch on the same postures in chunks of 50 (what
+run_trial does), and the thesis's finite-difference reference on a few of them.
 """
 
 from __future__ import annotations
@@ -40,20 +41,27 @@ def main() -> None:
     for q, v in zip(qs, vs):
         ps.evaluate(q, v)
     per_frame = (time.perf_counter() - start) / args.frames
+    # the pipeline's way: chunks of 50 frames at once, the Jacobian in blocks (PathSet.evaluate_batch)
+    ps.evaluate_batch(qs[:50], vs[:50])
+    start = time.perf_counter()
+    for k in range(0, args.frames, 50):
+        ps.evaluate_batch(qs[k:k + 50], vs[k:k + 50])
+    per_frame_batch = (time.perf_counter() - start) / args.frames
     n_ref = 5
     start = time.perf_counter()
     for q in qs[:n_ref]:
         finite_difference_jacobian(ps, q)
     ref = (time.perf_counter() - start) / n_ref
     out = {"elements": ps.n_paths, "points": len(ps.point_local), "segments": len(ps.seg_a),
-           "ms_per_frame": per_frame * 1e3, "reference_ms_per_frame": ref * 1e3, "speedup": ref / per_frame}
+           "ms_per_frame": per_frame * 1e3, "batch_ms_per_frame": per_frame_batch * 1e3,
+           "reference_ms_per_frame": ref * 1e3, "speedup": ref / per_frame}
     if args.json:
         print(json.dumps(out))
     else:
         print(f"{out['elements']} elements ({out['points']} points, {out['segments']} segments): "
               f"{out['ms_per_frame']:.3f} ms per frame for lengths, velocities and the {ps.n_paths} x "
-              f"{neck.model.nv} Jacobian; finite-difference reference {out['reference_ms_per_frame']:.1f} ms "
-              f"({out['speedup']:.0f}x)")
+              f"{neck.model.nv} Jacobian ({out['batch_ms_per_frame']:.3f} ms in chunks of 50 frames); "
+              f"finite-difference reference {out['reference_ms_per_frame']:.1f} ms ({out['speedup']:.0f}x)")
 
 
 if __name__ == "__main__":

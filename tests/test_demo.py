@@ -30,6 +30,7 @@ def test_the_quick_demo_writes_its_outputs(demo):
     assert sorted(summary["helmet"].unique()) == ["hCW_NVG", "hNVG", "hOnly", "none"]
     assert len(summary) == 8 * len(LEVELS) and not summary.isna().any().any()
     assert not demo.failed and not demo.unsolved
+    assert demo.beyond_capacity == []          # the model's muscles hold neutral and 45° flexion
     for trial in summary["trial"].unique():
         ds = xr.open_dataset(out / "batch" / "trials" / trial / "result.nc")
         assert bool(ds["solved"].all())
@@ -93,6 +94,11 @@ def test_findings_are_checked_on_the_numbers():
     flat.loc[(flat["helmet"] == "hCW_NVG"), "compression_N"] -= 55.0          # the counterweight takes it all back
     held = [f.holds for f in findings(flat, LEVELS)]
     assert held == [True, False, False]
+    # a posture left out of the helmet finding does not count against it
+    odd = good.copy()
+    odd.loc[odd["posture"] == "flex45", "compression_N"] = 100.0       # no helmet effect in flexion
+    assert [f.holds for f in findings(odd, LEVELS)][2] is False
+    assert [f.holds for f in findings(odd, LEVELS, exclude=["flex45"])][2] is True
 
 
 def test_demo_has_help(capsys):
