@@ -26,7 +26,6 @@ missing, the failed and the changed ones.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import dataclasses
@@ -50,6 +49,8 @@ from .exceptions import InvalidInputError
 from .files import write_atomically
 from .pipeline import COMPONENTS
 
+#: Environment that pins BLAS and OpenMP to one thread (read when the libraries load): the workers'.
+ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Columns of every summary.csv, after the trial and its conditions in the combined one.
 SUMMARY_COLUMNS: tuple[str, ...] = ("level", *(f"{c}_N" for c in COMPONENTS), "solved_fraction")
 #: Columns of batch.csv.
@@ -172,7 +173,7 @@ def _number(text: str, field: str) -> float:
 
 def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> TrialSpec:
     """A TrialSpec from a row of stripped cells ('' = not given); InvalidInputError names line and column."""
-    from .cli import EMG_UNIT_OPTIONS
+    from .io import EMG_UNIT_OPTIONS
     from .emg import UNDRIVEN_RULES, validate_undriven
     from .kinematics import validate_rate
     from .model import validate_helmet
@@ -427,27 +428,16 @@ def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
 
     Named by the trial id.  InvalidInputErrors about options name the manifest's columns.
     """
-    from .cli import read_run_trial
+    from .io import read_trial_files
 
-    args = argparse.Namespace(
-        c3d=_text(spec.c3d), neutral=_text(spec.neutral), angles=_text(spec.angles), emg=_text(spec.emg),
-        mve=[str(p) for p in spec.mve], angles_rate=spec.angles_rate, emg_rate=spec.emg_rate,
-        angles_columns=",".join(spec.angles_columns) if spec.angles_columns else None,
-        emg_channels=",".join(spec.emg_channels) if spec.emg_channels else None, emg_units=spec.emg_units,
-        exclude_channel=list(spec.exclude_channels), helmet=spec.helmet, percentile=spec.percentile, sex=spec.sex,
-        solver=solver)
-    try:
-        trial = read_run_trial(args)
-    except InvalidInputError as exc:
-        if not exc.field.startswith("--"):
-            raise
-        column = {"exclude-channel": "exclude_channels"}.get(exc.field[2:], exc.field[2:].replace("-", "_"))
-        raise InvalidInputError(column, exc.problem) from exc
+    # errors name the keyword, which is the manifest's column
+    trial = read_trial_files(
+        c3d=spec.c3d, neutral=spec.neutral, angles=spec.angles, emg=spec.emg, mve=spec.mve,
+        angles_rate=spec.angles_rate, angles_columns=spec.angles_columns or None, emg_rate=spec.emg_rate,
+        emg_channels=spec.emg_channels or None, emg_units=spec.emg_units, exclude_channels=spec.exclude_channels,
+        helmet=spec.helmet, percentile=spec.percentile, sex=spec.sex,
+        emg_required=not solver.startswith("static_optimization"))
     return trial.replace(name=spec.trial)
-
-
-def _text(path: Path | None) -> str | None:
-    return None if path is None else str(path)
 
 
 def _check_window(spec: TrialSpec, trial) -> None:
@@ -873,8 +863,6 @@ def local_client(workers: int, threads_per_worker: int = 1):
     """
     import dask
     from distributed import Client, LocalCluster
-
-    from .cli import ONE_THREAD_ENV
 
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         with LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker, processes=True,

@@ -17,13 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from .batch import ONE_THREAD_ENV
 from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
 
-#: Environment that pins BLAS and OpenMP to one thread; read when the libraries load.
-ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-#: ``--emg-units`` → :data:`cspine_pin.emg.EMG_UNITS` (raw EMG is normalised by the MVE files).
-EMG_UNIT_OPTIONS = {"percent": "percent_mve", "fraction": "fraction_mve", "raw": "mV"}
 SUMMARY_COLUMNS = ("level", "compression_N", "ap_shear_N", "ml_shear_N", "solved_fraction")
 #: Bench: undriven muscles at 2 % MVE, so that every frame of the synthetic trial is solved (with
 #: the thesis's passive rule the upper levels miss the balance by a few mN·m: every frame would
@@ -105,92 +102,22 @@ def _info(args: argparse.Namespace) -> int:
 
 
 # --- cspine run ------------------------------------------------------------------------------------
-def _names(text: str | None, option: str) -> list[str] | None:
-    """A comma-separated list of names (``--angles-columns a,b,c``), or None."""
-    if text is None:
-        return None
-    names = [t.strip() for t in text.split(",")]
-    if not all(names):
-        raise InvalidInputError(option, f"empty name in {text!r}")
-    return names
-
-
-def _emg_units(text: str | None) -> str | None:
-    if text is None:
-        return None
-    if text not in EMG_UNIT_OPTIONS:
-        raise InvalidInputError("--emg-units", f"unknown units {text!r}; known: {', '.join(EMG_UNIT_OPTIONS)}")
-    return EMG_UNIT_OPTIONS[text]
-
-
-def _subject_fields(args: argparse.Namespace, defaults: dict[str, Any]) -> dict[str, Any]:
-    """Trial fields helmet and subject from the options, over ``defaults`` (a C3D file's own)."""
-    from .model import validate_helmet
-    from .trial import Subject
-
-    fields: dict[str, Any] = {}
-    helmet = args.helmet if args.helmet is not None else defaults.get("helmet")
-    if helmet is not None:
-        fields["helmet"] = validate_helmet(helmet)
-    if args.percentile is not None or args.sex is not None or "percentile" in defaults or "sex" in defaults:
-        percentile = args.percentile if args.percentile is not None else defaults.get("percentile", 50.0)
-        fields["subject"] = Subject(percentile, args.sex if args.sex is not None else defaults.get("sex", "male"))
-    return fields
-
-
-def _mve(paths: list[str], channels: list[str] | None, rate: float | None, units: str, exclude: list[str]):
-    """The MVE recordings: C3D files by their suffix, CSV files in the EMG file's layout."""
-    from .io import emg_from_c3d, read_emg_csv
-
-    out = []
-    for path in paths:
-        if path.lower().endswith(".c3d"):
-            out.append(emg_from_c3d(path, channels, units, exclude))
-        else:
-            out.append(read_emg_csv(path, emg_channels=channels, emg_rate=rate, emg_units=units,
-                                    exclude_channels=exclude))
-    return tuple(out)
-
-
 def read_run_trial(args: argparse.Namespace):
-    """The trial of ``cspine run``: a C3D file, or an angle file with an EMG file (and MVE files)."""
-    from .io import markers_from_c3d, read_c3d, read_trial_csv, trial_from_c3d
+    """The trial of ``cspine run`` (:func:`cspine_pin.io.read_trial_files`); errors name the options."""
+    from .io import read_trial_files
 
-    emg_channels = _names(args.emg_channels, "--emg-channels")
-    units = _emg_units(args.emg_units)
-    exclude = list(args.exclude_channel)
-    if args.c3d is not None:
-        for option, value in (("--angles", args.angles), ("--emg", args.emg), ("--angles-rate", args.angles_rate),
-                              ("--angles-columns", args.angles_columns), ("--emg-rate", args.emg_rate)):
-            if value is not None:
-                raise InvalidInputError(option, "give either --c3d or --angles with --emg, not both")
-        data = read_c3d(args.c3d)
-        fields = _subject_fields(args, dict(data.subject))
-        if args.neutral is not None:
-            fields["neutral_markers"] = markers_from_c3d(args.neutral)
-        trial = trial_from_c3d(data, emg_channels=emg_channels, emg_units=units, exclude_channels=exclude, **fields)
-        if args.mve:
-            if trial.emg is None:
-                raise InvalidInputError("--mve", f"{args.c3d} has no EMG to normalise")
-            # the MVE files carry the units the trial's EMG was read in (the file's, or --emg-units)
-            trial = trial.replace(mve=_mve(args.mve, emg_channels, None, trial.emg.units, exclude))
-        return trial
-    if args.neutral is not None:
-        raise InvalidInputError("--neutral", "applies to --c3d (angle files hold head-thorax angles already)")
-    if args.angles is None:
-        raise InvalidInputError("--angles", "required (or --c3d)")
-    if args.emg is None and not args.solver.startswith("static_optimization"):
-        raise InvalidInputError("--emg", f"required by solver {args.solver} (without EMG use --solver "
-                                         "static_optimization)")
-    if args.emg is None and (args.mve or exclude or emg_channels or units or args.emg_rate is not None):
-        raise InvalidInputError("--emg", "EMG options without an EMG file")
-    trial = read_trial_csv(args.angles, args.emg, angles_columns=_names(args.angles_columns, "--angles-columns"),
-                           angles_rate=args.angles_rate, emg_channels=emg_channels, emg_rate=args.emg_rate,
-                           emg_units=units or "mV", exclude_channels=exclude,
-                           **_subject_fields(args, {"helmet": "none"}))
-    if args.mve:
-        trial = trial.replace(mve=_mve(args.mve, emg_channels, args.emg_rate, trial.emg.units, exclude))
-    return trial
+    options = dict(c3d=args.c3d, neutral=args.neutral, angles=args.angles, emg=args.emg, mve=args.mve,
+                   angles_rate=args.angles_rate, angles_columns=args.angles_columns, emg_rate=args.emg_rate,
+                   emg_channels=args.emg_channels, emg_units=args.emg_units, exclude_channels=args.exclude_channel,
+                   helmet=args.helmet, percentile=args.percentile, sex=args.sex,
+                   emg_required=not args.solver.startswith("static_optimization"))
+    try:
+        return read_trial_files(**options)
+    except InvalidInputError as exc:
+        if exc.field not in options:
+            raise
+        option = "--exclude-channel" if exc.field == "exclude_channels" else "--" + exc.field.replace("_", "-")
+        raise InvalidInputError(option, exc.problem) from exc
 
 
 def _undriven(args: argparse.Namespace) -> tuple[str | None, float | None]:
