@@ -1178,6 +1178,10 @@ class Solver:
             residual = (A[block] @ force[:, :, None])[..., 0] - b[block]
             accepted &= np.abs(residual).max(axis=1) <= options["moment_tolerance_Nm"]
             idx = np.flatnonzero(accepted)
+            if idx.size and key in ws._qps:
+                # ProxSuite's last iterates are now frames old: a warm start from them can take
+                # hundreds of iterations (as Workspace.solve_qp says), so its next start is cold
+                ws._qps[key].trusted = False
             at = idx + block.start
             out.status[at] = "solved"
             out.force_N[at], out.moment_residual_Nm[at] = force[idx], residual[idx]
