@@ -77,7 +77,8 @@ def time_batch(manifest: Path, out: Path, workers: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=8, help="trials in the cohort (default 8)")
-    parser.add_argument("--seconds", type=float, default=10.0, help="length of each trial, s at 50 Hz (default 10)")
+    parser.add_argument("--seconds", type=float, default=21.0, help="length of each trial, s at 50 Hz (default 21, "
+                        "a trial of the §4.2.1 protocol)")
     parser.add_argument("--workers", default="1,2", help="worker counts to time, comma-separated (default 1,2; 0: "
                                                         "in this process without Dask, for reference)")
     parser.add_argument("--repeat", type=int, default=1, help="time every count this many times, in turn, and "
