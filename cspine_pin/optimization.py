@@ -1174,6 +1174,18 @@ class Solver:
             guess_lower, guess_upper = (np.broadcast_to(s, (block.stop - block.start, m)) for s in ws._active[key])
             accepted, x, y, z, its, kkt, at_lower, at_upper = _active_set_batch(
                 C[block], d[block], h[block], c[block], lower, upper, guess_lower, guess_upper, options["kkt_tolerance"])
+            hard = np.flatnonzero(~accepted)
+            if hard.size:
+                # frames the active-set updates cycle on: damped Newton on the dual, from where they got to
+                sub = hard + block.start
+                ok, x_h, y_h, z_h, its_h, kkt_h = _dual_newton_batch(
+                    C[sub], d[sub], h[sub], c[sub], lower, upper, y[hard], options["kkt_tolerance"])
+                won = hard[ok]
+                x[won], y[won], z[won], kkt[won] = x_h[ok], y_h[ok], z_h[ok], kkt_h[ok]
+                its[hard] += its_h
+                accepted[won] = True
+                at_lower[won] = np.isfinite(lower) & (x[won] <= lower)
+                at_upper[won] = np.isfinite(upper) & (x[won] >= upper) & ~at_lower[won]
             force = offset[block] + scale[block] * x
             residual = (A[block] @ force[:, :, None])[..., 0] - b[block]
             accepted &= np.abs(residual).max(axis=1) <= options["moment_tolerance_Nm"]
@@ -1378,6 +1390,69 @@ def _active_set_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, uppe
                                            x[settled], y[settled], z[settled])
     accepted = settled & (kkt.max(axis=1) <= min(_DIRECT_KKT_TOLERANCE, tolerance))
     return accepted, x, y, z, iterations, kkt, at_lower, at_upper
+
+
+def _dual_newton_batch(C: Array, d: Array, h: Array, c: Array, lower: Array, upper: Array, y: Array,
+                       tolerance: float, max_iterations: int = 40) -> tuple[Array, ...]:
+    """The QPs of ``_active_set_batch`` by damped Newton on their dual, for the frames its updates cycle on.
+
+    With diag(h) > 0 the minimiser for given multipliers y is explicit, x(y) = clip(−(c + Cᵀy)/h,
+    l, u), and the dual function φ(y) = ½xᵀdiag(h)x + (c + Cᵀy)ᵀx − dᵀy is concave and C¹ with
+    ∇φ = C x(y) − d.  The primal-dual active-set update is Newton's method on ∇φ = 0 without a
+    step rule (it can cycle on degenerate frames); here each Newton step Δ = S⁻¹∇φ (S the Schur
+    complement of the free set) is an ascent direction and is damped by Armijo backtracking on φ,
+    which makes the iteration converge (semismooth Newton, Qi and Sun 1993).  The bound
+    multipliers z = −(h x + c + Cᵀy) have the right signs by construction.  Returns (accepted,
+    x, y, z, iterations, kkt) with the same KKT test as ``_active_set_batch``.
+    """
+    n, k, _ = C.shape
+    y = np.where(np.isfinite(y), y, 0.0)
+    h_inv = 1.0 / h
+    C_T = C.transpose(0, 2, 1)
+    iterations = np.zeros(n, dtype=int)
+    scale = np.maximum(1.0, np.abs(d).max(axis=1))
+
+    def primal(y_: Array) -> tuple[Array, Array, Array]:
+        cty_ = (y_[:, None, :] @ C)[:, 0]
+        u_ = -(c + cty_) * h_inv
+        return np.clip(u_, lower, upper), u_, cty_
+
+    def dual_value(y_: Array) -> Array:
+        x_, _, cty_ = primal(y_)
+        return np.sum(0.5 * h * x_ * x_ + (c + cty_) * x_, axis=1) - np.sum(d * y_, axis=1)
+
+    active = np.ones(n, dtype=bool)
+    for _ in range(max_iterations):
+        x, u, _ = primal(y)
+        g = (C @ x[:, :, None])[..., 0] - d
+        active &= np.abs(g).max(axis=1) > 1e-13 * scale
+        if not active.any():
+            break
+        free = (u > lower) & (u < upper)
+        schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C_T
+        # a free set that does not span the balance: a ridge keeps the step defined (the KKT test decides)
+        ridge = 1e-12 * np.maximum(np.trace(schur, axis1=1, axis2=2), 1e-300)[:, None, None] * np.eye(k)
+        step = _solve_many(schur + ridge, g)
+        step[~active] = 0.0
+        slope = np.sum(g * step, axis=1)
+        base = dual_value(y)
+        alpha = np.ones(n)
+        searching = active.copy()
+        for _ in range(30):                       # Armijo backtracking, frame by frame in the batch
+            trial = dual_value(y + alpha[:, None] * step)
+            ok = trial >= base + 1e-4 * alpha * slope - 1e-14 * np.abs(base)
+            searching &= ~ok
+            if not searching.any():
+                break
+            alpha = np.where(searching, 0.5 * alpha, alpha)
+        y = y + np.where(active, alpha, 0.0)[:, None] * step
+        iterations[active] += 1
+    x, u, cty = primal(y)
+    z = -(h * x + c + cty)
+    z = np.where((u > lower) & (u < upper), 0.0, z)
+    kkt = kkt_residuals_batch(h * x + c, C, d, lower, upper, x, y, z)
+    accepted = kkt.max(axis=1) <= min(_DIRECT_KKT_TOLERANCE, tolerance)
+    return accepted, x, y, z, iterations, kkt
 
 
 def _solve_many(S: Array, r: Array) -> Array:

@@ -394,3 +394,19 @@ def test_solve_batch_equals_frame_by_frame(name):
             assert g.kkt.max() < KKT and g.moment_residual_max_Nm < 1e-6
     # the batch continues the warm sequence: the next frame as the frame-by-frame solver would
     np.testing.assert_allclose(many.solve(*seq[0]).force_N, one.solve(*seq[0]).force_N, atol=1e-6)
+
+
+def test_dual_newton_solves_the_quadratic_programs_from_any_start():
+    """The damped dual Newton that takes the frames the active-set updates cycle on: from y = 0
+    it reaches the frame-by-frame solution, KKT-verified, for eq 3.31 and bounded gains."""
+    for bounds in ((0.0, np.inf), (0.5, 1.5)):
+        problems = [random_problem(seed) for seed in range(3)]
+        lower, upper = (np.full(220, b) for b in bounds)
+        C = np.stack([arm * force for arm, _, force, _ in problems])
+        d = np.stack([b for _, b, _, _ in problems])
+        w = np.stack([np.where(force > 0, force, 1.0) for _, _, force, _ in problems])
+        ok, x, y, z, its, kkt = opt._dual_newton_batch(C, d, 2 * w, -2 * w, lower, upper, np.zeros((3, 24)), 1e-7)
+        assert ok.all() and np.all(kkt < 1e-10) and np.all(its > 0)
+        for i, (arm, b, force, f_max) in enumerate(problems):
+            expected = opt.solve("emg_assisted", arm, b, force, f_max, bounds=bounds)
+            np.testing.assert_allclose(x[i][force > 0], expected.gain[force > 0], atol=1e-8)
