@@ -56,6 +56,13 @@ A ``Workspace`` (one per frame sequence, held by ``Solver``) solves it in three 
 A frame is "solved" only if the KKT residuals of its own problem are below ``kkt_tolerance`` and
 its moment residual below ``moment_tolerance_Nm``; nothing is taken on a solver's word.
 
+**Many frames at once** (``Solver.solve_batch``, what ``run_trial`` uses): tier 1 vectorised over
+blocks of ten frames, each frame started from the binding set of the last frame before its block
+(the Schur complements updated by the columns that change); the frames on which those updates
+cycle go to a damped Newton method on the dual, which converges where they do not (with diag(h) > 0
+the primal point of given multipliers is explicit, ``_dual_newton_batch``); only a frame neither
+settles goes through tiers 2-3 and the infeasible and soft paths one by one.
+
 **The symmetric cost** (section 4.4.2).  Since (1 − 1/g)² = (1 − g)²/g², the second term dominates
 exactly when g < 1:
 
