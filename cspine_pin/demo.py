@@ -29,8 +29,10 @@ Muscles no electrode drives get a constant 2 % of MVE (``UNDRIVEN``): with the t
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -209,6 +211,51 @@ def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str
     return paths
 
 
+_SUBJECTS: dict[int, Any] = {}          # this process's synthetic subjects, by seed
+_WRITTEN: dict[tuple[str, str], Path] = {}   # the MVE files this process has written
+
+
+def _make_trial(seed: int, posture: str, helmet: str, repetition: int, hold_s: float, data_dir: str):
+    """One synthetic trial written to ``data_dir``: (manifest records, posture, fraction of the hold
+    whose known solution balances the moments).  Runs on a worker or here."""
+    from threadpoolctl import threadpool_limits
+
+    from .synthetic import SyntheticSubject, write
+
+    if seed not in _SUBJECTS:
+        _SUBJECTS[seed] = SyntheticSubject(seed=seed)
+    with threadpool_limits(limits=1):
+        st = _SUBJECTS[seed].trial(posture, helmet, repetition, hold_s=hold_s)
+        records = write(data_dir, [st], format="c3d", manifests=False, written=_WRITTEN)
+    return records, st.posture, float(np.mean(st.solution_status[st.hold_frames] == "solved"))
+
+
+def _map(client, fn: Callable, specs: list[tuple], progress: bool, what: str) -> list:
+    """``fn(*spec)`` for every spec, on the client's workers (or here without one), in order."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(specs), desc=what, unit="trial", leave=False)
+    try:
+        if client is None:
+            out = []
+            for spec in specs:
+                out.append(fn(*spec))
+                if bar is not None:
+                    bar.update()
+            return out
+        from distributed import as_completed
+
+        futures = client.map(fn, *zip(*specs), pure=False)
+        for _ in as_completed(futures):
+            if bar is not None:
+                bar.update()
+        return client.gather(futures)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = None, seed: int = 0,
              hold_s: float = 15.0, progress: bool = False, log: Callable[[str], None] = lambda s: None) -> DemoResult:
     """Make a synthetic subject, run its protocol, write the outputs, check the findings.
@@ -223,8 +270,8 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     """
     import pandas as pd
 
-    from .batch import run_batch
-    from .synthetic import SyntheticSubject, write
+    from .batch import local_client, run_batch
+    from .synthetic import SyntheticSubject, write_manifest
 
     started = time.perf_counter()
     out = Path(out_dir)
@@ -236,25 +283,24 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     n_trials = len(postures) * len(helmets) * repetitions
     log(f"synthetic subject {subject.name} (seed {seed}): {n_trials} trials "
         f"({len(postures)} postures × {len(helmets)} helmets × {repetitions}) → {out / 'data'}")
-    trials = subject.protocol(postures, helmets, repetitions, hold_s=hold_s)
-    if progress:
-        from tqdm import tqdm
-        trials = tqdm(trials, total=n_trials, desc="synthetic trials", unit="trial", leave=False)
-    truth_held: dict[str, list[float]] = {}
-
-    def noted(stream):
-        for st in stream:          # how much of the hold the known solution balances (muscles a ≤ 1)
-            truth_held.setdefault(st.posture, []).append(float(np.mean(st.solution_status[st.hold_frames] == "solved")))
-            yield st
-
-    write(out / "data", noted(trials), format="c3d")
-    beyond = [p for p in postures if min(truth_held.get(p, [1.0])) < HELD_FRACTION]
-    if beyond:
-        log(f"beyond this model's muscles (the synthetic subject cannot hold them, see cspine_pin.synthetic): "
-            f"{', '.join(beyond)}")
+    specs = [(seed, posture, helmet, repetition, hold_s, str(out / "data"))
+             for helmet in helmets for posture in postures for repetition in range(1, repetitions + 1)]
     manifest = out / "data" / "manifest.csv"
-    log(f"analysis: {manifest} → {out / 'batch'}")
-    batch = run_batch(manifest, out / "batch", workers=workers, progress=progress, **UNDRIVEN)
+    with contextlib.ExitStack() as stack:
+        client = None if workers == 0 else stack.enter_context(local_client(workers or os.cpu_count() or 1))
+        # the trials are made where they are analysed: on the cluster's workers, one task each
+        made = _map(client, _make_trial, specs, progress, "synthetic trials")
+        write_manifest(manifest, [r for records, _, _ in made for r in records])
+        truth_held: dict[str, list[float]] = {}
+        for _, posture, held in made:
+            truth_held.setdefault(posture, []).append(held)
+        beyond = [p for p in postures if min(truth_held.get(p, [1.0])) < HELD_FRACTION]
+        if beyond:
+            log(f"beyond this model's muscles (the synthetic subject cannot hold them, see cspine_pin.synthetic): "
+                f"{', '.join(beyond)}")
+        log(f"analysis: {manifest} → {out / 'batch'}")
+        options = {"workers": 0} if client is None else {"scheduler": client}
+        batch = run_batch(manifest, out / "batch", progress=progress, **options, **UNDRIVEN)
     combined = pd.read_csv(out / "batch" / "summary.csv")
     summary = combined[list(SUMMARY_COLUMNS)].copy()
     write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))

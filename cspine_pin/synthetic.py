@@ -931,7 +931,8 @@ def _write_trial(directory: Path, st: SyntheticTrial, fmt: str) -> dict[str, Pat
     return out
 
 
-def write(out_dir: str | Path, trials: Iterable[SyntheticTrial], *, format: str = "c3d") -> list[ManifestRecord]:
+def write(out_dir: str | Path, trials: Iterable[SyntheticTrial], *, format: str = "c3d", manifests: bool = True,
+          written: dict[tuple[str, str], Path] | None = None) -> list[ManifestRecord]:
     """Write trials (and, once per subject, their MVE trials) and the manifests; return the records.
 
     Layout: ``<out_dir>/<subject>/<posture>_<helmet>_<rep>.c3d`` (CSV: ``..._angles.csv`` and
@@ -945,12 +946,16 @@ def write(out_dir: str | Path, trials: Iterable[SyntheticTrial], *, format: str 
         out_dir: the output directory (created).
         trials: synthetic trials, e.g. ``subject.protocol(...)`` (consumed one at a time).
         format: ``"c3d"`` or ``"csv"``.
+        manifests: write manifest.csv / mvc_manifest.csv (False: a caller writing trials in
+            parallel writes one manifest of all the records itself, :func:`write_manifest`).
+        written: MVE files already written, by (subject, MVE name): shared across calls so that
+            a process writing one trial at a time writes each MVE trial once.
     """
     if format not in FORMATS:
         raise InvalidInputError("format", f"must be one of {', '.join(FORMATS)}, got {format!r}")
     out = Path(out_dir).resolve()
     records: list[ManifestRecord] = []
-    written: dict[tuple[str, str], Path] = {}
+    written = {} if written is None else written
     for st in trials:
         directory = out / st.subject_id
         mve_paths = []
@@ -970,6 +975,8 @@ def write(out_dir: str | Path, trials: Iterable[SyntheticTrial], *, format: str 
                                       st.hold_window_s[1], **extra))
     postures = [r for r in records if r.kind == "posture"]
     mvcs = [r for r in records if r.kind == "mvc"]
+    if not manifests:
+        return records
     if postures:
         write_manifest(out / "manifest.csv", postures)
     if mvcs:
