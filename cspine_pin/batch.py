@@ -232,21 +232,12 @@ def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> Tria
         if given["emg_units"] not in EMG_UNIT_OPTIONS:
             raise fail("emg_units", f"unknown units {given['emg_units']!r}; known: {', '.join(EMG_UNIT_OPTIONS)}")
         fields["emg_units"] = given["emg_units"]
-    if "helmet" in given:
-        try:
-            fields["helmet"] = validate_helmet(given["helmet"])
-        except InvalidInputError as exc:
-            raise fail("helmet", exc.problem) from None
-    if "percentile" in given:
-        try:
-            fields["percentile"] = validate_percentile(given["percentile"])
-        except InvalidInputError as exc:
-            raise fail("percentile", exc.problem) from None
-    if "sex" in given:
-        try:
-            fields["sex"] = validate_sex(given["sex"])
-        except InvalidInputError as exc:
-            raise fail("sex", exc.problem) from None
+    for column, validate in (("helmet", validate_helmet), ("percentile", validate_percentile), ("sex", validate_sex)):
+        if column in given:
+            try:
+                fields[column] = validate(given[column])
+            except InvalidInputError as exc:
+                raise fail(column, exc.problem) from None
     if "solver" in given:
         if given["solver"] not in SOLVERS:
             raise fail("solver", f"unknown solver {given['solver']!r}; known: {', '.join(SOLVERS)}")

@@ -15,8 +15,13 @@ the per-frame evaluation does not go through the frames one by one but vectorise
   On the joints supporting both ends the two terms cancel ((p_b − p_a) × u = 0), so on a chain
   ∂ℓ_s/∂q = ±(uᵀ J⁰_lin + (p_b × u)ᵀ J⁰_ang) on the joints between the two bodies only (+ when
   b is the distal end), and zero elsewhere: one 6-row product per segment and a fixed band.
-  A path's Jacobian is the sum over its segments (a sparse product); segments inside one body
-  drop out exactly.
+  A path's Jacobian is the sum over its segments; segments inside one body drop out exactly
+  (their length is constant).
+
+Frames go through together (``PathSet.evaluate_batch``; ``evaluate`` is a batch of one): the
+segments sharing a band form one group, whose rows for all frames are one batched product of
+their (u, p_b × u) with J⁰'s band columns; the Jacobian stays in these blocks, from which come
+the velocities, the products Jᵀ f and any dense rows (``PathBatch``).
 
 Moment arms are −∂ℓ/∂q on rotational DOF; the columns of prismatic DOF are the thesis's P
 (eq 3.27).  ``finite_difference_jacobian`` is the thesis's tendon-excursion method, kept as the
@@ -182,15 +187,8 @@ class PathSet:
         self._inverse_order = np.argsort(order)
         self._ga = self._inverse_order[self.seg_a]
         self._gb = self._inverse_order[self.seg_b]
-        # Only segments that cross a joint have a Jacobian; their band pattern is fixed, so the
-        # sum "band ⊙ rows, per path" is one sparse product on the flattened rows.
+        # Only segments that cross a joint have a Jacobian (evaluate_batch groups them by band)
         self._moving = np.flatnonzero(np.any(self.band != 0, axis=1))
-        nv = model.nv
-        s_idx, k_idx = np.nonzero(self.band[self._moving])
-        rows = self.seg_path[self._moving][s_idx] * nv + k_idx
-        cols = s_idx * nv + k_idx
-        self._band_sum = sparse.csr_matrix((self.band[self._moving][s_idx, k_idx], (rows, cols)),
-                                           shape=(len(self.names) * nv, len(self._moving) * nv))
         fixed = np.setdiff1d(np.arange(len(self.seg_path)), self._moving)
         fixed_len = np.linalg.norm(self.point_local[self.seg_b[fixed]] - self.point_local[self.seg_a[fixed]], axis=1)
         self._fixed_length_m = np.bincount(self.seg_path[fixed], weights=fixed_len, minlength=len(self.names))
@@ -300,31 +298,16 @@ class PathSet:
         return np.bincount(self.seg_path, weights=seg, minlength=self.n_paths)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray | None = None) -> PathState:
-        """Lengths, lengthening velocities and ∂ℓ/∂q at (q, v), from one kinematics pass."""
-        d = self.data
+        """Lengths, lengthening velocities and ∂ℓ/∂q at (q, v), from one kinematics pass.
+
+        One frame of :meth:`evaluate_batch` (one implementation for both), the Jacobian dense.
+        """
         nv = self.model.nv
         if not len(self.seg_a):
             return PathState(np.zeros(0), np.zeros(0), np.zeros((0, nv)), np.zeros((3, 0)), np.zeros(0, dtype=int))
-        jac0 = pin.computeJointJacobians(self.model, d, q)
-        p = self._grouped_points(d)
-        pb = p[:, self._gb]
-        delta = pb - p[:, self._ga]
-        seg_len = np.sqrt(np.einsum("ij,ij->j", delta, delta))
-        length = np.bincount(self.seg_path, weights=seg_len, minlength=self.n_paths)
-        m = self._moving
-        u = delta[:, m] / seg_len[m]
-        pm = pb[:, m]
-        # rows: u (3) and p_b × u (3) per segment, against J⁰'s linear and angular rows.
-        arm = np.empty((6, len(m)))
-        arm[:3] = u
-        arm[3] = pm[1] * u[2] - pm[2] * u[1]
-        arm[4] = pm[2] * u[0] - pm[0] * u[2]
-        arm[5] = pm[0] * u[1] - pm[1] * u[0]
-        rows = arm.T @ jac0
-        jac = (self._band_sum @ rows.ravel()).reshape(self.n_paths, nv)
-        vel = jac @ v if v is not None else np.zeros_like(length)
-        return PathState(length, vel, jac, p.copy(), self._inverse_order)
-
+        batch = self.evaluate_batch(np.asarray(q, dtype=float)[None], None if v is None else np.asarray(v, float)[None])
+        return PathState(batch.length_m[0], batch.velocity_m_s[0], batch.jacobian()[0],
+                         batch.points_grouped_m[:, :, 0].copy(), self._inverse_order)
 
     def evaluate_batch(self, q: np.ndarray, v: np.ndarray | None = None) -> "PathBatch":
         """:meth:`evaluate` for N frames at once: q (N, nq), v (N, nv) → :class:`PathBatch`.

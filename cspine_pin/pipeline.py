@@ -343,22 +343,26 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
         sl = slice(start, min(start + chunk, n))
         batch = ev.frames(q[sl], v[sl], loads.tau[sl], act[sl])
         f_m = np.zeros((sl.stop - start, n_m))
-        if qp is not None and not reference:
+        emg_force = batch.force_N
+        if qp is None:
+            # no muscles: the tissues and gravity balance or they do not
+            residual = -batch.b_Nm
+            out["moment_residual_Nm"][sl] = residual
+            status[sl] = np.where(np.abs(residual).max(axis=1) < 1e-6, "solved", "infeasible")
+        elif not reference:
             # the chunk's frames together, each warm-started from its neighbours (Solver.solve_batch)
-            res = qp.solve_batch(batch.A_m, batch.b_Nm, batch.force_active_N + batch.force_passive_N, batch.f_max_N,
-                                 passive_force_N=batch.force_passive_N)
+            res = qp.solve_batch(batch.A_m, batch.b_Nm, emg_force, batch.f_max_N, passive_force_N=batch.force_passive_N)
             f_m[:] = res.force_N
             status[sl] = res.status
             out["moment_residual_Nm"][sl] = res.moment_residual_Nm
             if res.gain is not None:
                 out["gain"][sl] = res.gain
-        for k in range(sl.stop - start):
-            i = start + k
-            if qp is not None and reference:
-                args = (batch.A_m[k], batch.b_Nm[k], batch.force_active_N[k] + batch.force_passive_N[k],
-                        batch.f_max_N)
+        else:
+            for k in range(sl.stop - start):             # the thesis's method: scipy, frame by frame
+                i = start + k
                 try:
-                    res = reference_solve(solver, *args, passive_force_N=batch.force_passive_N[k], **solver_options)
+                    res = reference_solve(solver, batch.A_m[k], batch.b_Nm[k], emg_force[k], batch.f_max_N,
+                                          passive_force_N=batch.force_passive_N[k], **solver_options)
                 except ConvergenceError:
                     # one frame scipy cannot finish is reported as failed; the trial goes on
                     status[i] = "failed"
@@ -369,11 +373,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                 out["moment_residual_Nm"][i] = res.moment_residual_Nm
                 if res.gain is not None:
                     out["gain"][i] = res.gain
-            elif qp is None:
-                residual = -batch.b_Nm[k]
-                out["moment_residual_Nm"][i] = residual
-                status[i] = "solved" if np.max(np.abs(residual)) < 1e-6 else "infeasible"
-        out["emg_force_N"][sl] = batch.force_active_N + batch.force_passive_N
+        out["emg_force_N"][sl] = emg_force
         out["gained_force_N"][sl] = f_m
         out["ligament_force_N"][sl] = batch.ligament_force_N
         out["disc_moment_Nm"][sl] = batch.disc_moment_Nm

@@ -2,9 +2,10 @@
 
     python scripts/bench_paths.py [--frames N] [--json]
 
-Times PathSet.evaluate on the default model's anatomy (muscles and ligaments) over N postures of
-a head movement, on one core, PathSet.evaluate_batch on the same postures in chunks of 50 (what
-run_trial does), and the thesis's finite-difference reference on a few of them.
+Times PathSet.evaluate_batch on the default model's anatomy (muscles and ligaments) over N
+postures of a head movement in chunks of 50 (what run_trial does), on one core; PathSet.evaluate
+(the same code, one frame at a time) on the same postures; and the thesis's finite-difference
+reference on a few of them.
 """
 
 from __future__ import annotations

@@ -239,12 +239,18 @@ def test_a_rerun_skips_what_is_done_and_redoes_what_is_missing_or_changed(cohort
     assert len(run_batch(manifest, out, workers=0, force=True, undriven="constant", undriven_value=0.03).done) == 4
 
 
+def c3d_cohort(directory, n_trials, frames):
+    """``n_trials`` C3D trials t0, t1, ... of ``frames`` frames and their manifest in ``directory``."""
+    for i in range(n_trials):
+        write_trial_c3d(directory / f"t{i}.c3d", bench_trial(frames))
+    manifest = directory / "m.csv"
+    manifest.write_text("trial,c3d\n" + "".join(f"t{i},t{i}.c3d\n" for i in range(n_trials)))
+    return manifest
+
+
 def test_a_killed_batch_loses_no_finished_trial_and_the_rerun_does_only_the_rest(tmp_path):
     n_trials, frames = 6, 150
-    for i in range(n_trials):
-        write_trial_c3d(tmp_path / f"t{i}.c3d", bench_trial(frames))
-    manifest = tmp_path / "m.csv"
-    manifest.write_text("trial,c3d\n" + "".join(f"t{i},t{i}.c3d\n" for i in range(n_trials)))
+    manifest = c3d_cohort(tmp_path, n_trials, frames)
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "cspine_pin.cli", "batch", str(manifest), "--out", str(out),
                              "--workers", "1", "--undriven-value", "0.02"], start_new_session=True,
@@ -276,10 +282,7 @@ def test_a_killed_batch_loses_no_finished_trial_and_the_rerun_does_only_the_rest
 
 def test_a_killed_worker_loses_no_finished_trial_and_its_trial_runs_again(tmp_path):
     n_trials, frames = 4, 150
-    for i in range(n_trials):
-        write_trial_c3d(tmp_path / f"t{i}.c3d", bench_trial(frames))
-    manifest = tmp_path / "m.csv"
-    manifest.write_text("trial,c3d\n" + "".join(f"t{i},t{i}.c3d\n" for i in range(n_trials)))
+    manifest = c3d_cohort(tmp_path, n_trials, frames)
     out = tmp_path / "out"
     killed = []
 
@@ -377,14 +380,6 @@ def test_the_manifest_document_describes_every_column():
     text = (ROOT / "docs" / "manifest.md").read_text()
     missing = [c for c in MANIFEST_COLUMNS if f"`{c}`" not in text]
     assert not missing, f"docs/manifest.md does not describe {missing}"
-
-
-def test_batch_has_help(capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["batch", "--help"])
-    assert exit_.value.code == 0
-    out = capsys.readouterr().out
-    assert "usage: cspine batch" in out and "--scheduler" in out and "Exit status" in out
 
 
 def test_workers_and_scheduler_exclude_each_other(cohort, tmp_path, capsys):

@@ -13,7 +13,7 @@ import xarray as xr
 from scipy.spatial.transform import Rotation
 
 from cspine_pin import LEVELS
-from cspine_pin.cli import bench_trial, main
+from cspine_pin.cli import bench_trial, build_parser, main
 from cspine_pin.io import C3dData, thesis_emg_channels, write_c3d, write_trial_c3d
 from cspine_pin.pipeline import TrialResult, run_trial
 from cspine_pin.trial import MARKERS, markers_from_rotations
@@ -183,12 +183,22 @@ def test_run_normalises_raw_emg_by_the_mve_files(tmp_path, capsys):
         assert ds["solved"].all()
 
 
-@pytest.mark.parametrize("command", ["urdf", "info", "run", "bench"])
+HELP_WORDS = {"urdf": (), "info": (), "run": (), "bench": (), "batch": ("--scheduler", "Exit status"),
+              "demo": ("--quick", "--out", "summary.csv")}
+
+
+def test_the_help_covers_every_command():
+    commands = set(build_parser()._subparsers._group_actions[0].choices)
+    assert commands == set(HELP_WORDS)
+
+
+@pytest.mark.parametrize("command", list(HELP_WORDS))
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as exit_:
         main([command, "--help"])
     assert exit_.value.code == 0
-    assert f"usage: cspine {command}" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"usage: cspine {command}" in out and all(word in out for word in HELP_WORDS[command])
 
 
 def test_bench_json_has_the_figures(capsys):

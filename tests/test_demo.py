@@ -10,7 +10,6 @@ import pytest
 import xarray as xr
 
 from cspine_pin import NeckModel
-from cspine_pin.cli import main
 from cspine_pin.demo import SUMMARY_COLUMNS, findings, report, run_demo
 
 LEVELS = list(NeckModel.build().levels)
@@ -100,10 +99,3 @@ def test_findings_are_checked_on_the_numbers():
     assert [f.holds for f in findings(odd, LEVELS)][2] is False
     assert [f.holds for f in findings(odd, LEVELS, exclude=["flex45"])][2] is True
 
-
-def test_demo_has_help(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["demo", "--help"])
-    assert exc.value.code == 0
-    out = capsys.readouterr().out
-    assert "--quick" in out and "--out" in out and "summary.csv" in out

@@ -59,7 +59,8 @@ def test_paths_across_the_neck_match_finite_differences(neck):
 
 
 def test_batch_evaluation_equals_frame_by_frame(neck):
-    """evaluate_batch (vectorised over frames, blocked Jacobian) gives evaluate's numbers."""
+    """evaluate_batch over several frames gives each frame what it gives that frame alone (evaluate is
+    a batch of one; the finite-difference tests above check that): no mix-up across frames."""
     from cspine_pin import Anatomy
 
     anat = Anatomy(neck)
