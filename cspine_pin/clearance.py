@@ -23,6 +23,8 @@ from .anatomy import SEGMENT_JOINT, Anatomy
 from .resources import meshes_dir
 from .scaling import SEGMENTS
 
+_M_PER_MM = 1e-3
+
 
 @dataclasses.dataclass(frozen=True)
 class Crossing:
@@ -58,6 +60,7 @@ class BoneClearance:
         self.model = anatomy.model
         self.data = self.model.createData()
         self.radius = capsule_radius_m
+        # (joint id, BVH in metres, the mesh in millimetres for trimesh's distance queries)
         self.bones: dict[str, tuple[int, coal.BVHModelOBBRSS, trimesh.Trimesh]] = {}
         for seg in SEGMENTS:
             mesh = trimesh.load(meshes_dir() / f"{seg}.stl", force="mesh")
@@ -68,6 +71,9 @@ class BoneClearance:
             bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int64))
             bvh.endModel()
             jid = 0 if SEGMENT_JOINT[seg] == "universe" else self.model.getJointId(SEGMENT_JOINT[seg])
+            # trimesh before 5.2.4 places points against triangles with an absolute 1e-12
+            # tolerance on squared lengths, up to 0.2 mm off in metres; exact in millimetres.
+            mesh.apply_scale(1.0 / _M_PER_MM)
             self.bones[seg] = (jid, bvh, mesh)
         self._names = anatomy.paths.names
         ps = anatomy.paths
@@ -111,13 +117,15 @@ class BoneClearance:
         out = []
         for bone, (_, _, mesh) in self.bones.items():
             pose = poses[bone]
-            local = (p - pose.translation) @ pose.rotation
-            lo, hi = mesh.bounds
-            near = np.flatnonzero(np.all((local > lo - depth_m) & (local < hi + depth_m), axis=1))
+            local_mm = (p - pose.translation) @ pose.rotation / _M_PER_MM
+            lo_mm, hi_mm = mesh.bounds
+            depth_mm = depth_m / _M_PER_MM
+            near = np.flatnonzero(np.all((local_mm > lo_mm - depth_mm)
+                                         & (local_mm < hi_mm + depth_mm), axis=1))
             if not len(near):
                 continue
-            depth = trimesh.proximity.signed_distance(mesh, local[near])     # > 0 inside
-            for i, dep in zip(near[depth > depth_m], depth[depth > depth_m]):
+            depth = trimesh.proximity.signed_distance(mesh, local_mm[near])     # mm, > 0 inside
+            for i, dep in zip(near[depth > depth_mm], depth[depth > depth_mm]):
                 name, k = owners[int(i)]
-                out.append(EmbeddedPoint(name, k, bone, float(dep) * 1e3))
+                out.append(EmbeddedPoint(name, k, bone, float(dep)))
         return out

@@ -10,7 +10,9 @@ inferior centre of rotation, x anterior along the inferior endplate, y left, z s
 landmarks are.  All construction happens in millimetres (names ending in ``_mm``); the returned
 meshes are in metres, so ``landmark_mm * 1e-3`` lies where the landmark is on or in the mesh.
 
-Public entry point: :func:`build_bone_meshes`.
+Public entry points: :func:`build_bone_meshes`, and :func:`surface_deviation_m` to compare two
+meshes of the same bone by their geometry (a newer trimesh or manifold3d triangulates the same
+solid differently: other vertex counts, the same surface).
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ import trimesh
 from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
-__all__ = ["build_bone_meshes", "segment_pose_in_frame", "landmarks_in_frame_mm", "M_PER_MM",
-           "SEGMENTS", "TYPICAL_VERTEBRAE"]
+__all__ = ["build_bone_meshes", "surface_deviation_m", "segment_pose_in_frame",
+           "landmarks_in_frame_mm", "M_PER_MM", "SEGMENTS", "TYPICAL_VERTEBRAE"]
 
 M_PER_MM = 1e-3
 TYPICAL_VERTEBRAE = ("T1", "C7", "C6", "C5", "C4", "C3")
@@ -685,3 +687,30 @@ def _check_closed_volume(name: str, mesh_m: trimesh.Trimesh) -> None:
     gap_m = cKDTree(mesh_m.vertices).query(mesh_m.vertices, k=2)[0][:, 1].min()
     if gap_m < _MIN_VERTEX_GAP_M:
         raise RuntimeError(f"bone mesh of {name} has vertices {gap_m:.1e} m apart")
+
+
+def surface_deviation_m(mesh_a: trimesh.Trimesh, mesh_b: trimesh.Trimesh,
+                        samples: int = 1000, seed: int = 0) -> float:
+    """Two-way nearest-surface distance between two meshes (m): a sampled Hausdorff distance.
+
+    Every vertex of each mesh and ``samples`` points drawn uniformly by area on its surface
+    (reproducible by ``seed``) are measured to the nearest point of the other surface; the
+    largest distance over both directions is returned.  It is near zero for the same surface
+    however it is triangulated (the chordal error of the two tessellations, here < 0.01 mm) and
+    at least the displacement of any vertex or face that moved.  Both meshes in the same frame
+    and unit (metres here).
+    """
+    # Measured in millimetres: trimesh before 5.2.4 classifies a point against a triangle's
+    # regions with an absolute 1e-12 tolerance on squared lengths, which in metres misplaces
+    # points on shared edges by up to 0.2 mm.
+    worst_mm = 0.0
+    streams = np.random.SeedSequence(seed).generate_state(2)
+    meshes_mm = [mesh.copy() for mesh in (mesh_a, mesh_b)]
+    for mesh in meshes_mm:
+        mesh.apply_scale(1.0 / M_PER_MM)
+    for (source, target), stream in zip((meshes_mm, meshes_mm[::-1]), streams):
+        drawn, _ = trimesh.sample.sample_surface(source, samples, seed=int(stream))
+        _, distance_mm, _ = trimesh.proximity.closest_point(target,
+                                                            np.vstack([source.vertices, drawn]))
+        worst_mm = max(worst_mm, float(np.max(distance_mm)))
+    return worst_mm * M_PER_MM

@@ -170,7 +170,9 @@ def test_a_running_scheduler_by_address(cohort, tmp_path):
 # --- failures ----------------------------------------------------------------------------------------
 def test_a_corrupt_file_fails_its_trial_only_and_the_cli_exits_1(cohort, tmp_path, capsys):
     d = cohort.parent
-    (tmp_path / "garbage.c3d").write_bytes(os.urandom(4096))
+    garbage = np.random.default_rng(0).bytes(4096)       # the same bytes every run; no C3D signature
+    assert garbage[1] != 0x50
+    (tmp_path / "garbage.c3d").write_bytes(garbage)
     angles = np.loadtxt(d / "thesis_angles.csv", delimiter=",")
     angles[7, 2] = np.nan
     np.savetxt(tmp_path / "nan_angles.csv", angles, delimiter=",", fmt="%.9g")

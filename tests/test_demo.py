@@ -4,6 +4,7 @@ One quick demo (neutral and 45° flexion under every helmet, 3-s holds, analysed
 is shared by the module; the full protocol's timing is a figure in the README, not a test.
 """
 
+import matplotlib.image
 import numpy as np
 import pandas as pd
 import pytest
@@ -41,16 +42,45 @@ def test_the_quick_demo_writes_its_outputs(demo):
         ds.close()
     assert [p.name for p in demo.figures] == ["compression_by_level.png", "ap_shear_by_level.png", "c5_c6_by_helmet.png",
                                               "c5_c6_ap_shear_by_helmet.png", "c5_c6_ml_shear_by_helmet.png"]
-    assert all(p.stat().st_size > 10_000 for p in demo.figures)
+    for p in demo.figures:
+        assert drawn_pixels(p) > 1000, p.name
     # the data a user would bring: C3D files, their MVE trials and a manifest
     assert len(list((out / "data").rglob("*.c3d"))) >= 8 and (out / "data" / "manifest.csv").exists()
+
+
+def drawn_pixels(png) -> int:
+    """Pixels of a figure drawn in colour: its data (the axes, grid and text are black and grey).
+    An empty set of axes has none; its PNG file alone is over 10 kB."""
+    rgb = matplotlib.image.imread(png)[..., :3]
+    return int(np.sum(rgb.max(axis=-1) - rgb.min(axis=-1) > 0.25))
+
+
+def printed_table(text, heading, index):
+    """The table printed below the line holding ``heading``: (its header's words, {row label: the
+    numbers on that row}) for the labels ``index``, whatever pandas' column widths."""
+    lines = text.splitlines()
+    below = lines[next(i for i, line in enumerate(lines) if heading in line) + 1:]
+    header = next(line.split() for line in below if line.strip())
+    rows = {}
+    for line in below:
+        words = line.split()
+        if words and words[0] in index and words[0] not in rows:
+            rows[words[0]] = [float(w) for w in words[1:]]
+        if len(rows) == len(index):
+            break
+    return header, rows
 
 
 def test_the_report_prints_c5_c6_by_helmet_and_posture(demo):
     text = report(demo)
     table = demo.table()
     assert list(table.columns) == ["none", "hOnly", "hNVG", "hCW_NVG"] and list(table.index) == ["neutral", "flex45"]
-    assert "C5-C6 compression" in text and all(f"{v:7.0f}" in text for v in table.values.ravel())
+    assert "C5-C6 compression" in text
+    # every value in its row and column, to the newton (printed rounded to whole newtons)
+    header, rows = printed_table(text, "C5-C6 compression", list(table.index))
+    assert header[-len(table.columns):] == list(table.columns)
+    for posture in table.index:
+        np.testing.assert_allclose(rows[posture], table.loc[posture].values, rtol=0, atol=0.5 + 1e-9, err_msg=posture)
     assert all(f.claim in text for f in demo.findings)
     # the AP shear by level, no helmet (thesis Figure 5.2): the medians of the summary
     profile = ap_shear_profile(demo.summary, LEVELS)
@@ -58,7 +88,11 @@ def test_the_report_prints_c5_c6_by_helmet_and_posture(demo):
     expected = demo.summary[(demo.summary["helmet"] == "none") & (demo.summary["posture"] == "flex45")]
     np.testing.assert_allclose(profile.loc["flex45"].values,
                                expected.groupby("level")["ap_shear_N"].median().reindex(LEVELS).values)
-    assert "Anteroposterior shear" in text and f"{profile.loc['flex45', 'C0-C1']:6.0f}" in text
+    assert "Anteroposterior shear" in text
+    header, rows = printed_table(text, "Anteroposterior shear", list(profile.index))
+    assert header[-len(LEVELS):] == list(LEVELS)
+    for posture in profile.index:
+        np.testing.assert_allclose(rows[posture], profile.loc[posture].values, rtol=0, atol=0.5 + 1e-9, err_msg=posture)
 
 
 def test_flexion_about_doubles_compression(demo):

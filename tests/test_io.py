@@ -60,7 +60,8 @@ def test_headerless_with_explicit_order_rate_and_time(tmp_path):
     path = write(tmp_path / "a.txt", np.column_stack([a[:, 0], np.arange(40) / 60.0, a[:, 1], a[:, 2]]),
                  delimiter="\t")
     tr = io.read_angles_csv(path, angles_columns=["flexion", "time_s", "lateral_bending", "axial_rotation"])
-    np.testing.assert_allclose(tr.angles_deg, a, atol=1e-6) and tr.rate_hz == pytest.approx(60.0)
+    np.testing.assert_allclose(tr.angles_deg, a, atol=1e-6)
+    assert tr.rate_hz == pytest.approx(60.0)
     path2 = write(tmp_path / "b.csv", a)
     tr2 = io.read_angles_csv(path2, angles_columns=["flexion", "lateral_bending", "axial_rotation"], angles_rate=120)
     assert tr2.rate_hz == 120.0
@@ -181,7 +182,8 @@ def test_synthetic_trial_round_trips_through_c3d(tmp_path):
     np.testing.assert_allclose(back.angles_deg, trial.angles_deg, atol=1e-4)       # float32 mm markers
     np.testing.assert_array_equal(back.emg.samples, trial.emg.samples)
     assert back.emg.channels == CHANNELS and back.emg.rate_hz == 1500.0 and back.rate_hz == 50.0
-    np.testing.assert_allclose(back.time_s, trial.time_s) and back.emg.start_s == pytest.approx(1.0)
+    np.testing.assert_allclose(back.time_s, trial.time_s)
+    assert back.emg.start_s == pytest.approx(1.0)
     assert back.helmet == "hCW_NVG" and back.subject == Subject(95.0, "female")
     # A trial known only by its angles is written with synthesised markers and reads back the same.
     by_angles = Trial.from_angles(trial.angles_deg, 50.0)

@@ -7,6 +7,8 @@ Inside/outside uses trimesh's signed distance (positive inside).
 
 from __future__ import annotations
 
+import copy
+import importlib.util
 import itertools
 from pathlib import Path
 
@@ -16,7 +18,7 @@ import trimesh
 import yaml
 
 from cspine_pin.meshes import (M_PER_MM, SEGMENTS, TYPICAL_VERTEBRAE, build_bone_meshes,
-                               landmarks_in_frame_mm, segment_pose_in_frame)
+                               landmarks_in_frame_mm, segment_pose_in_frame, surface_deviation_m)
 
 ROOT = Path(__file__).resolve().parents[1]
 SEGMENTS_YAML = ROOT / "models" / "anatomy" / "segments.yaml"
@@ -24,6 +26,12 @@ MESH_DIR = ROOT / "models" / "meshes"
 VERTEBRAE_WITH_BODY = (*TYPICAL_VERTEBRAE, "C2")
 NEIGHBOURS = [("T1", "C7"), ("C7", "C6"), ("C6", "C5"), ("C5", "C4"), ("C4", "C3"),
               ("C3", "C2"), ("C2", "C1"), ("C1", "skull"), ("C2", "skull")]
+# The same solid triangulated by another trimesh/manifold3d release lies within 0.01 mm of the
+# committed surface (measured: 0.003-0.009 mm with trimesh 5.2 / manifold3d 4.0 against meshes
+# made with older releases); a landmark moved by 0.2 mm moves the surface by about that much.
+SURFACE_TOLERANCE_M = 0.05 * M_PER_MM
+BOUNDS_TOLERANCE_M = 0.01 * M_PER_MM
+VOLUME_RTOL = 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -59,11 +67,53 @@ def test_committed_mesh_is_closed_volume(committed, name):
     assert mesh.volume > 0.0
 
 
+def mesh_mismatches(committed: trimesh.Trimesh, regenerated: trimesh.Trimesh) -> list[str]:
+    """What differs between two meshes of one bone beyond the triangulation (empty: the same)."""
+    problems = []
+    bounds_m = float(np.max(np.abs(committed.bounds - regenerated.bounds)))
+    if bounds_m > BOUNDS_TOLERANCE_M:
+        problems.append(f"bounds differ by {bounds_m / M_PER_MM:.3f} mm")
+    volume_ratio = regenerated.volume / committed.volume
+    if abs(volume_ratio - 1.0) > VOLUME_RTOL:
+        problems.append(f"volume ratio {volume_ratio:.5f}")
+    deviation_m = surface_deviation_m(committed, regenerated)
+    if deviation_m > SURFACE_TOLERANCE_M:
+        problems.append(f"surfaces {deviation_m / M_PER_MM:.3f} mm apart")
+    return problems
+
+
 @pytest.mark.parametrize("name", SEGMENTS)
 def test_committed_mesh_matches_segments_yaml(committed, regenerated, name):
-    """Rerun scripts/make_meshes.py if this fails after segments.yaml changed."""
-    assert len(committed[name].vertices) == len(regenerated[name].vertices)
-    np.testing.assert_allclose(committed[name].bounds, regenerated[name].bounds, rtol=0, atol=1e-6)
+    """Rerun scripts/make_meshes.py if this fails after segments.yaml changed.
+
+    The comparison is geometric (bounds, volume, two-way surface distance), not the vertex
+    count: another trimesh or manifold3d release triangulates the same solid differently."""
+    assert mesh_mismatches(committed[name], regenerated[name]) == []
+
+
+def test_a_moved_landmark_fails_the_mesh_comparison(segments, committed):
+    """The geometric comparison still catches a changed segments.yaml: C4's left transverse
+    process tip moved 0.2 mm laterally, everything else as committed."""
+    changed = copy.deepcopy(segments)
+    tip_mm = changed["C4"]["landmarks_mm"]["tp_left"]
+    changed["C4"]["landmarks_mm"]["tp_left"] = [tip_mm[0], tip_mm[1] + 0.2, tip_mm[2]]
+    rebuilt = build_bone_meshes({name: changed[name] for name in ("C4",)})
+    problems = mesh_mismatches(committed["C4"], rebuilt["C4"])
+    assert any("surfaces" in p for p in problems), problems
+    deviation_mm = surface_deviation_m(committed["C4"], rebuilt["C4"]) / M_PER_MM
+    assert 0.1 < deviation_mm < 0.3
+
+
+def test_surface_deviation_is_zero_for_a_retriangulated_mesh_and_sees_a_shift(committed):
+    """The same surface with every triangle split in four is 0 apart; shifted by 0.1 mm, 0.1."""
+    mesh = committed["C5"]
+    vertices, faces = trimesh.remesh.subdivide(mesh.vertices, mesh.faces)
+    finer = trimesh.Trimesh(vertices, faces)
+    assert len(finer.vertices) > 3 * len(mesh.vertices)
+    assert surface_deviation_m(mesh, finer) < 1e-9
+    shifted = mesh.copy()
+    shifted.apply_translation([0.0, 0.0, 0.1 * M_PER_MM])
+    assert surface_deviation_m(mesh, shifted) == pytest.approx(0.1 * M_PER_MM, rel=0.05)
 
 
 @pytest.mark.parametrize("name", SEGMENTS)
@@ -156,3 +206,17 @@ def test_landmark_frames_round_trip(segments):
         r_ba, o_ba = segment_pose_in_frame(segments, b, a)
         np.testing.assert_allclose(r_ab @ r_ba, np.eye(3), atol=1e-12)
         np.testing.assert_allclose(o_ab + r_ab @ o_ba, np.zeros(3), atol=1e-9)
+
+
+def test_make_meshes_check_reports_the_committed_meshes_current(capsys):
+    """`python scripts/make_meshes.py --check` (the README's rebuild check) exits 0 and prints a
+    surface distance under the tolerance for every bone, without writing."""
+    spec = importlib.util.spec_from_file_location("make_meshes", ROOT / "scripts" / "make_meshes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    before = {p.name: p.stat().st_mtime_ns for p in MESH_DIR.glob("*.stl")}
+    assert module.main(["--check"]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()[1:]]
+    assert [r[0] for r in rows] == list(SEGMENTS)
+    assert all(0.0 <= float(r[-1]) < SURFACE_TOLERANCE_M / M_PER_MM for r in rows)
+    assert {p.name: p.stat().st_mtime_ns for p in MESH_DIR.glob("*.stl")} == before

@@ -1,6 +1,8 @@
 """The multibody model: joints, inertias, reference geometry, scaling, limits, URDF round trips."""
 
 import io
+from xml.etree import ElementTree
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -110,7 +112,8 @@ def test_pinocchio_and_yourdfpy_agree_on_every_link(seed):
     neck = build(35, "female", "hNVG")
     robot = yourdfpy.URDF.load(io.StringIO(neck.urdf), load_meshes=False, build_scene_graph=True)
     rng = np.random.default_rng(seed)
-    q = pin.randomConfiguration(neck.model)
+    # drawn here, not by pin.randomConfiguration (Pinocchio's own generator, which the seed does not reach)
+    q = rng.uniform(neck.model.lowerPositionLimit, neck.model.upperPositionLimit)
     q[neck.translational_index.ravel()] = rng.uniform(-0.002, 0.002, 24)
     robot.update_cfg({name: float(q[i]) for i, name in enumerate(neck.dof_names)})
     d = neck.model.createData()
@@ -164,7 +167,10 @@ def test_explicit_scale_factors_move_joints_and_meshes():
     j = model.getJointId("C4_C5_ap_shear")
     np.testing.assert_allclose(model.jointPlacements[j].translation,
                                ref.jointPlacements[j].translation * [1.1, 1.0, 1.2], atol=1e-12)
-    assert 'C5.stl" scale="1.1 1.0 1.2"' in text
+    # the numbers, whatever text xacro makes of them
+    scales = [[float(v) for v in mesh.get("scale").split()] for mesh in ElementTree.fromstring(text).iter("mesh")
+              if mesh.get("filename").endswith("/C5.stl")]
+    assert scales and all(s == pytest.approx([1.1, 1.0, 1.2], rel=1e-9) for s in scales), scales
 
 
 def test_repr_says_what_it_holds(neck):

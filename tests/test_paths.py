@@ -24,7 +24,8 @@ def test_paths_on_a_ur5_match_finite_differences(seed):
              [PathPoint(shoulder, tuple(rng.normal(0, 0.1, 3))), PathPoint(forearm, tuple(rng.normal(0, 0.1, 3))),
               PathPoint(wrist, tuple(rng.normal(0, 0.05, 3)))]]
     ps = PathSet(model, paths, ["base_to_wrist", "shoulder_via_forearm_to_wrist"])
-    q = pin.randomConfiguration(model)
+    # within the limits, from the seeded generator (pin.randomConfiguration draws from Pinocchio's own)
+    q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)
     v = rng.normal(size=model.nv)
     state = ps.evaluate(q, v)
     np.testing.assert_allclose(state.jacobian, finite_difference_jacobian(ps, q), atol=1e-6)
@@ -80,5 +81,8 @@ def test_batch_evaluation_equals_frame_by_frame(neck):
         np.testing.assert_allclose(batch.length_m[i], state.length_m, rtol=0, atol=1e-15)
         np.testing.assert_allclose(batch.velocity_m_s[i], state.velocity_m_s, rtol=0, atol=1e-13)
         np.testing.assert_allclose(dense[i], state.jacobian, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(batch.transpose_product(force)[i], state.jacobian.T @ force[i], rtol=1e-12)
+        # a sum over ~640 elements that cancels (entries 1e-5 of the largest): rounding is bounded by
+        # the sum of the terms' magnitudes, whatever order the BLAS adds them in
+        bound = np.abs(state.jacobian).T @ np.abs(force[i])
+        assert np.all(np.abs(batch.transpose_product(force)[i] - state.jacobian.T @ force[i]) <= 1e-12 * bound)
         np.testing.assert_allclose(batch.jacobian(muscles, rot)[i], state.jacobian[muscles][:, rot], rtol=0, atol=1e-15)

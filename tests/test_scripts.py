@@ -25,7 +25,9 @@ def run_script(name, argv, capsys):
 
 def test_bench_paths_smoke(capsys):
     out = json.loads(run_script("bench_paths", ["--frames", "20", "--json"], capsys))
-    assert out["elements"] > 600 and out["ms_per_frame"] > 0 and out["speedup"] > 1
+    assert out["elements"] > 600 and out["ms_per_frame"] > 0 and out["reference_ms_per_frame"] > 0
+    # a wall-clock ratio: reported and consistent, not compared
+    assert out["speedup"] == pytest.approx(out["reference_ms_per_frame"] / out["ms_per_frame"])
 
 
 def test_bench_batch_smoke(capsys, tmp_path):

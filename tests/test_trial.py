@@ -29,7 +29,8 @@ def angles(n=100, seed=0):
 # --- time base --------------------------------------------------------------------------------------
 def test_time_base_from_rate_or_time_column():
     t, rate = T.time_base(5, 50.0, start_s=1.0)
-    np.testing.assert_allclose(t, 1.0 + np.arange(5) / 50.0) and rate == 50.0
+    np.testing.assert_allclose(t, 1.0 + np.arange(5) / 50.0)
+    assert rate == 50.0
     t2, rate2 = T.time_base(5, None, np.arange(5) / 50.0 + 2.0)
     assert rate2 == pytest.approx(50.0) and t2[0] == 2.0
     T.time_base(5, 50.1, np.arange(5) / 50.0)                                   # within 0.5 %
