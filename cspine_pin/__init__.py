@@ -14,27 +14,27 @@ An implementation on Pinocchio of the EMG-driven whole-cervical-spine model of t
 * :class:`SyntheticSubject` - the thesis's protocol on a synthetic subject; :func:`run_demo`.
 """
 
-from .activation import ACTIVATION_MODELS, activation_model, critically_damped_lowpass
-from .anatomy import Anatomy, capacity_Nm, muscle_summary
-from .batch import read_manifest, run_batch
-from .demo import run_demo
-from .dynamics import InverseDynamics, NetJointLoads, inverse_dynamics
-from .emg import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci_falconer_winter, cci_rudolph,
+from .emg.activation import ACTIVATION_MODELS, activation_model, critically_damped_lowpass
+from .anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
+from .study.batch import read_manifest, run_batch
+from .study.demo import run_demo
+from .model.dynamics import InverseDynamics, NetJointLoads, inverse_dynamics
+from .emg.processing import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci_falconer_winter, cci_rudolph,
                   map_to_muscles, process_emg)
 from .exceptions import (ConvergenceError, CspinePinError, InvalidInputError, ModelBuildError,
                          OutOfRangeOfMotionError)
-from .io import (C3dData, read_angles_csv, read_c3d, read_emg_csv, read_trial_csv, trial_from_c3d, write_c3d,
+from .io.readers import (C3dData, read_angles_csv, read_c3d, read_emg_csv, read_trial_csv, trial_from_c3d, write_c3d,
                  write_trial_c3d)
-from .kinematics import (head_thorax_angles, posture_from_angles, posture_from_rotations, rates,
+from .model.kinematics import (head_thorax_angles, posture_from_angles, posture_from_rotations, rates,
                          rotation_from_angles)
-from .model import DOFS, NeckModel
-from .optimization import SOLVERS, Solver, SolverResult, solve
-from .paths import PathPoint, PathSet
+from .model.neck import DOFS, NeckModel
+from .solve.optimization import SOLVERS, Solver, SolverResult, solve
+from .anatomy.paths import PathPoint, PathSet
 from .pipeline import NeckEvaluator, TrialResult, run_trial
-from .range_of_motion import LEVELS
-from .scaling import segment_scale_factors
-from .synthetic import SyntheticSubject
-from .trial import Subject, Trial
+from .model.range_of_motion import LEVELS
+from .model.scaling import segment_scale_factors
+from .study.synthetic import SyntheticSubject
+from .io.trial import Subject, Trial
 
 __version__ = "0.1.0"
 

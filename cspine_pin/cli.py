@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .batch import ONE_THREAD_ENV
-from .benchmark import BENCH_REFERENCE_FRAMES, benchmark, one_thread
+from .study.batch import ONE_THREAD_ENV
+from .study.benchmark import BENCH_REFERENCE_FRAMES, benchmark, one_thread
 from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
 
@@ -31,7 +31,7 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def _urdf(args: argparse.Namespace) -> int:
-    from .model import NeckModel
+    from .model.neck import NeckModel
 
     model = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
     write_atomic(Path(args.out), model.urdf)
@@ -42,8 +42,8 @@ def _urdf(args: argparse.Namespace) -> int:
 def _info(args: argparse.Namespace) -> int:
     import json
 
-    from .anatomy import Anatomy, capacity_Nm, muscle_summary
-    from .model import NeckModel
+    from .anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
+    from .model.neck import NeckModel
 
     neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
     anat = Anatomy(neck)
@@ -66,7 +66,7 @@ def _info(args: argparse.Namespace) -> int:
         info["capacity_Nm"] = capacity_Nm(anat)
     if args.strength:
         from .pipeline import NeckEvaluator
-        from .strength import EXERTIONS, strength_table
+        from .study.strength import EXERTIONS, strength_table
 
         table = strength_table(neck, evaluator=NeckEvaluator(neck, anat))
         info["strength"] = {e: {"load": r.load, "unit": "N" if EXERTIONS[e][1] is not None else "N·m",
@@ -98,7 +98,7 @@ def _info(args: argparse.Namespace) -> int:
         for lvl, row in cap.items():
             print(f"{lvl:6s} " + " ".join(f"{row[d]:14.1f}" for d in dirs))
     if args.strength:
-        print("\nisometric strength in the neutral posture, every level balanced (cspine_pin.strength):")
+        print("\nisometric strength in the neutral posture, every level balanced (cspine_pin.study.strength):")
         print(f"{'exertion':15s} {'load':>12s} {'C0-C1 N·m':>10s} {'C4-C5 N·m':>10s} {'C7-T1 N·m':>10s}  limited at")
         for e, r in info["strength"].items():
             m = r["moment_Nm"]
@@ -109,8 +109,8 @@ def _info(args: argparse.Namespace) -> int:
 
 # --- cspine run ------------------------------------------------------------------------------------
 def read_run_trial(args: argparse.Namespace):
-    """The trial of ``cspine run`` (:func:`cspine_pin.io.read_trial_files`); errors name the options."""
-    from .io import read_trial_files
+    """The trial of ``cspine run`` (:func:`cspine_pin.io.readers.read_trial_files`); errors name the options."""
+    from .io.readers import read_trial_files
 
     options = dict(c3d=args.c3d, neutral=args.neutral, angles=args.angles, emg=args.emg, mve=args.mve,
                    angles_rate=args.angles_rate, angles_columns=args.angles_columns, emg_rate=args.emg_rate,
@@ -127,7 +127,7 @@ def read_run_trial(args: argparse.Namespace):
 
 
 def _undriven(args: argparse.Namespace) -> tuple[str | None, float | None]:
-    from .emg import validate_undriven
+    from .emg.processing import validate_undriven
 
     rule, value = args.undriven, args.undriven_value
     if value is not None:
@@ -170,8 +170,8 @@ def _unsolved_message(result) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .model import NeckModel
-    from .optimization import SOLVERS
+    from .model.neck import NeckModel
+    from .solve.optimization import SOLVERS
     from .pipeline import run_trial
 
     out = Path(args.out)
@@ -241,8 +241,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _run_parser(sub) -> None:
-    from .emg import UNDRIVEN_RULES
-    from .optimization import SOLVERS
+    from .emg.processing import UNDRIVEN_RULES
+    from .solve.optimization import SOLVERS
 
     p = sub.add_parser("run", help="compression and shear at every level for one trial",
                        description="Read a trial (an angle file and an EMG file, or a C3D file), build the "
@@ -294,7 +294,7 @@ def _run_parser(sub) -> None:
 
 # --- cspine batch ----------------------------------------------------------------------------------
 def _batch(args: argparse.Namespace) -> int:
-    from .batch import run_batch
+    from .study.batch import run_batch
 
     undriven, undriven_value = _undriven(args)
 
@@ -321,8 +321,8 @@ def _batch(args: argparse.Namespace) -> int:
 
 
 def _batch_parser(sub) -> None:
-    from .emg import UNDRIVEN_RULES
-    from .optimization import SOLVERS
+    from .emg.processing import UNDRIVEN_RULES
+    from .solve.optimization import SOLVERS
 
     p = sub.add_parser("batch", help="every trial of a manifest, in parallel on Dask",
                        description="Run every trial of a manifest (CSV, one row per trial: its files and "
@@ -358,7 +358,7 @@ def _batch_parser(sub) -> None:
 
 # --- cspine demo -----------------------------------------------------------------------------------
 def _demo(args: argparse.Namespace) -> int:
-    from .demo import report, run_demo
+    from .study.demo import report, run_demo
 
     result = run_demo(args.out, quick=args.quick, workers=args.workers, seed=args.seed,
                       progress=sys.stderr.isatty(), log=lambda line: print(line, flush=True))
@@ -369,7 +369,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _demo_parser(sub) -> None:
     p = sub.add_parser("demo", help="a synthetic subject through the thesis's protocol, end to end",
-                       description="Make a synthetic subject (cspine_pin.synthetic: 50th-percentile male, markers "
+                       description="Make a synthetic subject (cspine_pin.study.synthetic: 50th-percentile male, markers "
                                    "at 50 Hz, raw EMG at 1500 Hz on the ten channels of section 4.2.1, MVE trials), "
                                    "write its trials as C3D files with a manifest (DIR/data), run them through "
                                    "cspine batch on Dask (DIR/batch: per-trial NetCDF), write DIR/summary.csv "

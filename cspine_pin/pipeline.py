@@ -27,11 +27,11 @@ from typing import Sequence
 import numpy as np
 
 from .files import write_atomically
-from .anatomy import Anatomy
-from .dynamics import InverseDynamics
-from .model import NeckModel
-from .paths import finite_difference_jacobian
-from .tissues import muscle_force_N
+from .anatomy.anatomy import Anatomy
+from .model.dynamics import InverseDynamics
+from .model.neck import NeckModel
+from .anatomy.paths import finite_difference_jacobian
+from .anatomy.tissues import muscle_force_N
 
 COMPONENTS: tuple[str, ...] = ("compression", "ap_shear", "ml_shear")
 
@@ -264,7 +264,7 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
 
     Args:
         model: the subject's NeckModel (its helmet is the trial's load on the head).
-        trial: a :class:`cspine_pin.trial.Trial`; its EMG drives the muscles (without EMG only
+        trial: a :class:`cspine_pin.io.trial.Trial`; its EMG drives the muscles (without EMG only
             ``static_optimization`` solvers apply).
         solver: a name of ``optimization.SOLVERS``; ``solver_options`` go to it (bounds, soft,
             gain_active_only, ...).
@@ -295,9 +295,9 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                progress: bool, evaluator: NeckEvaluator | None, reference: bool, **solver_options) -> TrialResult:
     import xarray as xr
 
-    from .kinematics import posture_from_angles, rates
+    from .model.kinematics import posture_from_angles, rates
     from .exceptions import ConvergenceError
-    from .optimization import Solver, reference_solve
+    from .solve.optimization import Solver, reference_solve
 
     if evaluator is not None and evaluator.reference != reference:
         from .exceptions import InvalidInputError

@@ -1,6 +1,6 @@
 """Where the model's data files live, and cached readers for them.
 
-The ``models/`` directory of the source tree is installed as the package ``cspine_pin.models``
+The ``models/`` directory of the source tree is installed as the package ``cspine_pin.data``
 (see pyproject.toml), so the same lookup works from a checkout, an editable install and a wheel.
 """
 
@@ -16,7 +16,7 @@ import yaml
 
 def models_dir() -> Path:
     """The directory holding ``cspine.urdf.xacro``, ``anatomy/`` and ``meshes/``."""
-    return Path(str(resources.files("cspine_pin.models")))
+    return Path(str(resources.files("cspine_pin.data")))
 
 
 def xacro_path() -> Path:

@@ -1,1 +1,1 @@
-"""Model data of cspine-pin (xacro, anatomy YAML, meshes), installed as ``cspine_pin.models``."""
+"""Model data of cspine-pin (xacro, anatomy YAML, meshes), installed as ``cspine_pin.data``."""

@@ -18,7 +18,7 @@ What this script does, in order:
    attachment to its bone mesh and clearance of every element from all bones, in the neutral
    posture and in the range-of-motion postures of tests/test_anatomy.py; the force at 2 mm
    elongation against Table 3.3; elongations at the joint limits; the directions in which the
-   ALL, PLL, LF, ISL and TL are stretched; and that cspine_pin.anatomy loads the file.
+   ALL, PLL, LF, ISL and TL are stretched; and that cspine_pin.anatomy.anatomy loads the file.
 
 Run from the repository root:
 
@@ -1218,7 +1218,7 @@ def check(meshes: BoneMeshes | None) -> bool:
 
     print("== eq 3.11-3.12: force of a whole ligament with every element 2 mm beyond slack (N)")
     sys.path.insert(0, str(ROOT))
-    from cspine_pin.tissues import LigamentLaw
+    from cspine_pin.anatomy.tissues import LigamentLaw
 
     rows = []
     for entry in data["ligaments"]:
@@ -1236,7 +1236,7 @@ def check(meshes: BoneMeshes | None) -> bool:
         f_table = a3[0] * float(eq_3_11(a3[1] * 2.0, k3, s3, m3))
         rows.append((f"{entry['name']} {entry['level']}", f_file, f_table))
     for name, f_file, f_table in rows:
-        print(f"   {name:14s} file + cspine_pin.tissues {f_file:8.2f}   Table 3.3 by hand {f_table:8.2f}")
+        print(f"   {name:14s} file + cspine_pin.anatomy.tissues {f_file:8.2f}   Table 3.3 by hand {f_table:8.2f}")
     err = max(abs(a - b) / b for _, a, b in rows)
     print(f"   max relative difference {err:.1e}")
     ok &= err < 1e-9
@@ -1306,15 +1306,15 @@ def check(meshes: BoneMeshes | None) -> bool:
         ok &= not any(bad.values())
 
     try:
-        from cspine_pin.anatomy import Anatomy
+        from cspine_pin.anatomy.anatomy import Anatomy
 
         anat = Anatomy(neck) if neck is not None else None
         if anat is not None:
-            print(f"== cspine_pin.anatomy loads the file: {anat.ligaments.n_elements} ligament elements, "
+            print(f"== cspine_pin.anatomy.anatomy loads the file: {anat.ligaments.n_elements} ligament elements, "
                   f"{len(anat.ligaments.names)} ligaments")
             ok &= anat.ligaments.n_elements == len(elements)
     except Exception as exc:
-        print(f"== cspine_pin.anatomy could not load the file: {exc}")
+        print(f"== cspine_pin.anatomy.anatomy could not load the file: {exc}")
     print("== all checks passed" if ok else "== SOME CHECKS FAILED")
     return ok
 

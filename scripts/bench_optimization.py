@@ -21,7 +21,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from cspine_pin import optimization as opt  # noqa: E402
+from cspine_pin.solve import optimization as opt  # noqa: E402
 
 N_ROT, N_MUSCLE = 24, 220
 

@@ -21,8 +21,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from cspine_pin import NeckModel  # noqa: E402
-from cspine_pin.anatomy import Anatomy  # noqa: E402
-from cspine_pin.paths import finite_difference_jacobian  # noqa: E402
+from cspine_pin.anatomy.anatomy import Anatomy  # noqa: E402
+from cspine_pin.anatomy.paths import finite_difference_jacobian  # noqa: E402
 
 
 def main() -> None:

@@ -3,7 +3,7 @@
     python scripts/bench_pipeline.py [--frames N] [--reference-frames K] [--solver S]
                                      [--undriven RULE] [--undriven-value X] [--stages] [--json]
 
-What ``cspine bench`` measures (cspine_pin.benchmark.benchmark): run_trial on the default model, a
+What ``cspine bench`` measures (cspine_pin.study.benchmark.benchmark): run_trial on the default model, a
 synthetic slow head movement with normalised EMG on the ten thesis channels (benchmark.bench_trial),
 the fast path on N frames and the reference path (finite-difference Jacobians + scipy's solver)
 on K frames, then the README's table row.  ``--stages`` adds where a frame's time goes (posture
@@ -23,7 +23,7 @@ os.environ.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM
 import numpy as np  # noqa: E402
 
 from cspine_pin import NeckModel  # noqa: E402
-from cspine_pin.benchmark import BENCH_REFERENCE_FRAMES, BENCH_UNDRIVEN, bench_trial, benchmark, one_thread  # noqa: E402
+from cspine_pin.study.benchmark import BENCH_REFERENCE_FRAMES, BENCH_UNDRIVEN, bench_trial, benchmark, one_thread  # noqa: E402
 
 
 CHUNK = 200
@@ -31,8 +31,8 @@ CHUNK = 200
 
 def stages(model: NeckModel, frames: int, solver: str, undriven: tuple[str, float]) -> dict:
     """Seconds per frame of each stage of run_trial, and the solver's time per frame (ms)."""
-    from cspine_pin.kinematics import posture_from_angles, rates
-    from cspine_pin.optimization import Solver
+    from cspine_pin.model.kinematics import posture_from_angles, rates
+    from cspine_pin.solve.optimization import Solver
     from cspine_pin.pipeline import NeckEvaluator
 
     ev = NeckEvaluator(model)

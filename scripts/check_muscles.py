@@ -329,7 +329,7 @@ def trimesh_clearance(anat, q, end_margin_m: float = 2e-3, depth_m: float = 1e-3
     """Crossings and embedded points of the left-side paths in posture q, with trimesh (as clearance.py)."""
     import pinocchio as pin
     import trimesh
-    from cspine_pin.anatomy import SEGMENT_JOINT
+    from cspine_pin.anatomy.anatomy import SEGMENT_JOINT
 
     data = anat.model.createData()
     pin.forwardKinematics(anat.model, data, q)
@@ -378,8 +378,8 @@ def package_checks(table: dict) -> list[str]:
     try:
         sys.path.insert(0, str(ROOT))
         from cspine_pin import NeckModel
-        from cspine_pin.anatomy import Anatomy, capacity_Nm, muscle_summary
-        from cspine_pin.clearance import BoneClearance
+        from cspine_pin.anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
+        from cspine_pin.anatomy.authoring.clearance import BoneClearance
     except Exception as exc:                      # the package is optional for this check
         print(f"\n(cspine_pin not importable: {exc})")
         return []

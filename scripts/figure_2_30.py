@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cspine_pin.activation import ACTIVATION_MODELS, activation_model
+from cspine_pin.emg.activation import ACTIVATION_MODELS, activation_model
 from cspine_pin.exceptions import CspinePinError, InvalidInputError
 
 BOX_START_S, BOX_END_S, DURATION_S = 0.5, 1.5, 3.0

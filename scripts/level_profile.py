@@ -4,10 +4,10 @@
 
 The thesis found compression "generally increases as one moves down the vertebral column but does
 not change significantly after the C4-C5 joint" (§5.3.1), from the EMG of its participants.  The
-demo checks that finding on the synthetic subject (``cspine_pin.demo.findings``: C4-C5 at least
+demo checks that finding on the synthetic subject (``cspine_pin.study.demo.findings``: C4-C5 at least
 ``LEVEL_RISE_MIN`` × C0-C1, no lower level above ``LEVEL_SPREAD_MAX`` × C4-C5).  Since the analysis
 recovers the subject, the profile is the subject's: its known solution, static optimisation with
-co-contraction floors (``cspine_pin.synthetic.CoContraction``).  This study computes the subject's
+co-contraction floors (``cspine_pin.study.synthetic.CoContraction``).  This study computes the subject's
 own loads (``SyntheticSubject.hold_loads_N``: the known solution held still) in neutral and 45°
 flexion without a helmet over a grid of floors (undriven × driven × antagonist) and prints, for each,
 the compression by level, the finding's two ratios and flex45 / neutral at C4-C5; and, first, the
@@ -30,9 +30,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from cspine_pin.demo import LEVEL_RISE_MIN, LEVEL_SPREAD_MAX, level_profile_ratios  # noqa: E402
-from cspine_pin.kinematics import posture_from_angles  # noqa: E402
-from cspine_pin.synthetic import POSTURES, CoContraction, SyntheticSubject  # noqa: E402
+from cspine_pin.study.demo import LEVEL_RISE_MIN, LEVEL_SPREAD_MAX, level_profile_ratios  # noqa: E402
+from cspine_pin.model.kinematics import posture_from_angles  # noqa: E402
+from cspine_pin.study.synthetic import POSTURES, CoContraction, SyntheticSubject  # noqa: E402
 
 #: The floors tried: the default (0.02, 0.005, 0.2), up to neutral channels of ~4 % MVE with
 #: antagonists nearly as active as the agonists, and 8 % (well beyond the 0.5-3 % MVE that

@@ -1,6 +1,6 @@
 """Write models/meshes/<segment>.stl (binary STL, metres, segment frames) from segments.yaml.
 
-The bone shapes come from cspine_pin.meshes.build_bone_meshes, placed by the landmarks that
+The bone shapes come from cspine_pin.anatomy.authoring.meshes.build_bone_meshes, placed by the landmarks that
 scripts/author_segments.py wrote into models/anatomy/segments.yaml.  Rerun after that file
 changes (tests/test_meshes.py checks that the committed meshes match it, by geometry):
 
@@ -21,7 +21,7 @@ from pathlib import Path
 import trimesh
 import yaml
 
-from cspine_pin.meshes import M_PER_MM, build_bone_meshes, surface_deviation_m
+from cspine_pin.anatomy.authoring.meshes import M_PER_MM, build_bone_meshes, surface_deviation_m
 
 ROOT = Path(__file__).resolve().parents[1]
 SEGMENTS_YAML = ROOT / "models" / "anatomy" / "segments.yaml"

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import yaml
 
-from cspine_pin.range_of_motion import joint_limits_deg
-from cspine_pin.scaling import scale_table
+from cspine_pin.model.range_of_motion import joint_limits_deg
+from cspine_pin.model.scaling import scale_table
 
 ANATOMY = Path(__file__).resolve().parents[1] / "models" / "anatomy"
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from cspine_pin import LEVELS
-from cspine_pin.anatomy import Anatomy, capacity_Nm, muscle_summary
+from cspine_pin.anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
 from cspine_pin.cli import main
-from cspine_pin.clearance import BoneClearance
-from cspine_pin.paths import finite_difference_jacobian
+from cspine_pin.anatomy.authoring.clearance import BoneClearance
+from cspine_pin.anatomy.paths import finite_difference_jacobian
 from cspine_pin.resources import anatomy as load_yaml
 from conftest import build
 

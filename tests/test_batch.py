@@ -1,4 +1,4 @@
-"""Batch processing (cspine_pin.batch, `cspine batch`): outputs equal run_trial's, one failing trial
+"""Batch processing (cspine_pin.study.batch, `cspine batch`): outputs equal run_trial's, one failing trial
 never stops the others, reruns do only what is missing, a killed batch loses no finished trial, a
 bad manifest names its line and column.
 
@@ -26,13 +26,13 @@ import pytest
 import xarray as xr
 
 from cspine_pin import InvalidInputError
-from cspine_pin.batch import LOCK_FILE, MANIFEST_COLUMNS, SUMMARY_COLUMNS, _locked, read_manifest, run_batch
-from cspine_pin.batch import ONE_THREAD_ENV
-from cspine_pin.benchmark import bench_trial
+from cspine_pin.study.batch import LOCK_FILE, MANIFEST_COLUMNS, SUMMARY_COLUMNS, _locked, read_manifest, run_batch
+from cspine_pin.study.batch import ONE_THREAD_ENV
+from cspine_pin.study.benchmark import bench_trial
 from cspine_pin.cli import main
-from cspine_pin.io import read_trial_csv, trial_from_c3d, write_trial_c3d
+from cspine_pin.io.readers import read_trial_csv, trial_from_c3d, write_trial_c3d
 from cspine_pin.pipeline import run_trial
-from cspine_pin.trial import Subject
+from cspine_pin.io.trial import Subject
 
 from conftest import build
 from test_pipeline import motion_angles, normalised_emg, still_trial

@@ -1,4 +1,4 @@
-"""`cspine demo` and cspine_pin.demo: the synthetic protocol end to end, its outputs and findings.
+"""`cspine demo` and cspine_pin.study.demo: the synthetic protocol end to end, its outputs and findings.
 
 One quick demo (neutral and 45° flexion under every helmet, 3-s holds, analysed in this process)
 is shared by the module; the full protocol's timing is a figure in the README, not a test.
@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 
 from cspine_pin import NeckModel
-from cspine_pin.demo import (SUMMARY_COLUMNS, ap_shear_profile, describe_shortfall, findings, level_profile_ratios,
+from cspine_pin.study.demo import (SUMMARY_COLUMNS, ap_shear_profile, describe_shortfall, findings, level_profile_ratios,
                              report, run_demo)
 
 LEVELS = list(NeckModel.build().levels)

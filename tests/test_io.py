@@ -5,9 +5,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cspine_pin import InvalidInputError
-from cspine_pin import io
-from cspine_pin.emg import EmgRecording
-from cspine_pin.trial import MARKERS, Subject, Trial, markers_from_rotations
+from cspine_pin.io import readers as io
+from cspine_pin.emg.processing import EmgRecording
+from cspine_pin.io.trial import MARKERS, Subject, Trial, markers_from_rotations
 
 CHANNELS = io.thesis_emg_channels()
 MUSCLES = ["levator_scapulae", "anterior_scalene", "middle_scalene", "posterior_scalene", "longissimus_cervicis",

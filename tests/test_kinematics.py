@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cspine_pin import InvalidInputError, OutOfRangeOfMotionError, posture_from_rotations, rotation_from_angles
-from cspine_pin import kinematics as K
+from cspine_pin.model import kinematics as K
 
 
 def random_angles_deg(rng, n):

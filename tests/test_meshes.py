@@ -17,7 +17,7 @@ import pytest
 import trimesh
 import yaml
 
-from cspine_pin.meshes import (M_PER_MM, SEGMENTS, TYPICAL_VERTEBRAE, build_bone_meshes,
+from cspine_pin.anatomy.authoring.meshes import (M_PER_MM, SEGMENTS, TYPICAL_VERTEBRAE, build_bone_meshes,
                                landmarks_in_frame_mm, segment_pose_in_frame, surface_deviation_m)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,10 +10,10 @@ import xacro
 import yourdfpy
 
 from cspine_pin import DOFS, LEVELS, InvalidInputError, NeckModel
-from cspine_pin.model import urdf_text
-from cspine_pin.range_of_motion import joint_limits_deg
+from cspine_pin.model.neck import urdf_text
+from cspine_pin.model.range_of_motion import joint_limits_deg
 from cspine_pin.resources import anatomy, xacro_path
-from cspine_pin.scaling import scale_table
+from cspine_pin.model.scaling import scale_table
 from conftest import build
 
 # DESIGN.md, reference neutral geometry: centres relative to C7-T1, (AP, superior) mm.

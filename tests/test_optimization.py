@@ -1,4 +1,4 @@
-"""Indeterminacy solvers (cspine_pin.optimization): closed forms, KKT, the scipy reference, warm starts.
+"""Indeterminacy solvers (cspine_pin.solve.optimization): closed forms, KKT, the scipy reference, warm starts.
 
 Tolerances are relative KKT residuals (``KKTResiduals``: stationarity relative to the largest
 of ‖∇f‖∞, ‖Cᵀy‖∞ and 1; the moment residual relative to the largest moment on either side of the
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from cspine_pin import optimization as opt
+from cspine_pin.solve import optimization as opt
 from cspine_pin.exceptions import InvalidInputError
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cspine_pin.paths import PathPoint, PathSet, finite_difference_jacobian
+from cspine_pin.anatomy.paths import PathPoint, PathSet, finite_difference_jacobian
 
 
 def example_robot(name: str) -> pin.Model:

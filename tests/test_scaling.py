@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-from cspine_pin.scaling import (dimension_deltas_mm, dimension_targets_mm, fit_segment_factors,
+from cspine_pin.model.scaling import (dimension_deltas_mm, dimension_targets_mm, fit_segment_factors,
                                 segment_scale_factors)
 
 

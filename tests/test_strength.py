@@ -1,4 +1,4 @@
-"""Isometric head-force strength (cspine_pin.strength): the LP against an independent solver, the
+"""Isometric head-force strength (cspine_pin.study.strength): the LP against an independent solver, the
 moments against a hand calculation, and what the model's strength says against measured strength."""
 
 import numpy as np
@@ -7,10 +7,10 @@ import pytest
 
 from cspine_pin import NeckModel
 from cspine_pin.exceptions import InvalidInputError
-from cspine_pin.optimization import static_optimization
+from cspine_pin.solve.optimization import static_optimization
 from cspine_pin.pipeline import NeckEvaluator
-from cspine_pin.strength import EXERTIONS, isometric_strength, load_problem, strength_table
-from cspine_pin.synthetic import SyntheticSubject, CoContraction
+from cspine_pin.study.strength import EXERTIONS, isometric_strength, load_problem, strength_table
+from cspine_pin.study.synthetic import SyntheticSubject, CoContraction
 
 
 @pytest.fixture(scope="module")

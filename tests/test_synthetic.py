@@ -13,15 +13,15 @@ import pytest
 from scipy.signal import welch
 
 from cspine_pin import InvalidInputError
-from cspine_pin.emg import mve_peaks, process_emg
-from cspine_pin.io import thesis_emg_channels
-from cspine_pin.kinematics import posture_from_angles
+from cspine_pin.emg.processing import mve_peaks, process_emg
+from cspine_pin.io.readers import thesis_emg_channels
+from cspine_pin.model.kinematics import posture_from_angles
 from cspine_pin.pipeline import run_trial
-from cspine_pin.synthetic import (EMG_BAND_HZ, HELMETS, MANIFEST_COLUMNS, MVC_MANIFEST_COLUMNS, POSTURES,
+from cspine_pin.study.synthetic import (EMG_BAND_HZ, HELMETS, MANIFEST_COLUMNS, MVC_MANIFEST_COLUMNS, POSTURES,
                                   SyntheticSubject, load_trial, minimum_jerk, plateau_profile, read_manifest, write)
-from cspine_pin.range_of_motion import LEVELS
-from cspine_pin.trial import MARKERS, markers_from_rotations
-from cspine_pin.kinematics import rot_z, rotation_from_angles
+from cspine_pin.model.range_of_motion import LEVELS
+from cspine_pin.io.trial import MARKERS, markers_from_rotations
+from cspine_pin.model.kinematics import rot_z, rotation_from_angles
 
 TIMING = dict(hold_s=2.0, move_s=1.0, rest_s=0.5)
 N_FRAMES = 250

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cspine_pin.resources import anatomy
-from cspine_pin.tissues import (DiscLaw, HillParameters, LigamentLaw, active_force_length, force_velocity,
+from cspine_pin.anatomy.tissues import (DiscLaw, HillParameters, LigamentLaw, active_force_length, force_velocity,
                                 ligament_curve_N, max_isometric_force_N, muscle_force_N, passive_force_length)
 
 HILL = HillParameters()

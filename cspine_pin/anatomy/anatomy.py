@@ -4,7 +4,7 @@ Reads ``models/anatomy/`` (format in ``models/anatomy/FORMAT.md``): landmarks (s
 landmarks.yaml), muscles.yaml (left side, mirrored to the right), ligaments.yaml and discs.yaml.
 Every point is scaled with its segment's eq 3.1 factors and becomes a Pinocchio frame of the
 anatomy's own copy of the model (the NeckModel stays untouched).  Elements are stored as arrays
-(struct of arrays), muscles first, then ligaments, so one :class:`~cspine_pin.paths.PathSet`
+(struct of arrays), muscles first, then ligaments, so one :class:`~cspine_pin.anatomy.paths.PathSet`
 evaluates them all per frame.
 """
 
@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import ModelBuildError
-from .model import LEVEL_CHILD, LEVEL_PARENT, NeckModel
+from ..exceptions import ModelBuildError
+from ..model.neck import LEVEL_CHILD, LEVEL_PARENT, NeckModel
 from .paths import PathPoint, PathSet
-from .range_of_motion import LEVELS
-from .resources import anatomy as load_yaml
-from .scaling import SEGMENTS
+from ..model.range_of_motion import LEVELS
+from ..resources import anatomy as load_yaml
+from ..model.scaling import SEGMENTS
 from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length, max_isometric_force_N
 
 SIDES = ("left", "right")

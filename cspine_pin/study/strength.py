@@ -14,7 +14,7 @@ with a unit load (b₁): b is affine in F because the posture is fixed.  A linea
 solved by HiGHS (``scipy.optimize.linprog``).  Which levels limit it is read from the duals of
 their equilibrium rows.
 
-Unlike :func:`cspine_pin.anatomy.capacity_Nm` (each level alone, every muscle that acts in the
+Unlike :func:`cspine_pin.anatomy.anatomy.capacity_Nm` (each level alone, every muscle that acts in the
 direction fully active) the muscles here must balance all levels together, as in a subject: de
 Bruijn et al. 2016 (Multibody Syst Dyn 36:339) found that this lowers a neck model's flexion
 strength by 46 % against an equilibrium at C7-T1 alone.
@@ -28,9 +28,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import linprog
 
-from .exceptions import ConvergenceError, InvalidInputError
-from .model import NeckModel
-from .pipeline import FrameProblem, NeckEvaluator
+from ..exceptions import ConvergenceError, InvalidInputError
+from ..model.neck import NeckModel
+from ..pipeline import FrameProblem, NeckEvaluator
 
 #: The exertions: the load the pad exerts ON the head, in the skull frame (x anterior, y left,
 #: z up), and its point (m, unscaled, from the C0-C1 centre; scaled with the skull): pushing the

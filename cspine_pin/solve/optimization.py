@@ -138,7 +138,7 @@ import scipy.linalg
 from proxsuite import proxqp
 from scipy import optimize, sparse
 
-from .exceptions import ConvergenceError, InvalidInputError
+from ..exceptions import ConvergenceError, InvalidInputError
 
 Array = np.ndarray
 

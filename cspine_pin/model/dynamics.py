@@ -18,9 +18,9 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import InvalidInputError
+from ..exceptions import InvalidInputError
 from .kinematics import validate_rotations
-from .model import DOFS, NeckModel
+from .neck import DOFS, NeckModel
 
 FRAMES = ("skull", "thorax", "world")
 

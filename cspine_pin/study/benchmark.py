@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .batch import ONE_THREAD_ENV
-from .exceptions import InvalidInputError
+from ..exceptions import InvalidInputError
 
 #: Bench: undriven muscles at 2 % MVE, so that every frame of the synthetic trial is solved (with
 #: the thesis's passive rule the upper levels miss the balance by a few mN·m: every frame would
@@ -32,9 +32,9 @@ def bench_trial(n_frames: int, rate_hz: float = 50.0):
     inside the ranges of motion); each channel's activation 2-18 % MVE, the extensors (CES, SPL,
     UT, LS) rising with flexion and the flexors (SCM) with extension, at 1500 Hz.
     """
-    from .emg import EmgRecording
-    from .io import THESIS_EMG_RATE_HZ, thesis_emg_channels
-    from .trial import Trial
+    from ..emg.processing import EmgRecording
+    from ..io.readers import THESIS_EMG_RATE_HZ, thesis_emg_channels
+    from ..io.trial import Trial
 
     t = np.arange(n_frames) / rate_hz
     angles = np.column_stack([20 * np.sin(2 * np.pi * 0.2 * t), 8 * np.sin(2 * np.pi * 0.13 * t),
@@ -61,9 +61,9 @@ def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES,
     Per-trial work (kinematics, RNEA, EMG) is inside the timings; building the model and its
     anatomy is not.
     """
-    from .anatomy import Anatomy
-    from .model import NeckModel
-    from .pipeline import NeckEvaluator, run_trial
+    from ..anatomy.anatomy import Anatomy
+    from ..model.neck import NeckModel
+    from ..pipeline import NeckEvaluator, run_trial
 
     for option, n in (("--frames", frames), ("--reference-frames", reference_frames)):
         if n < 6:

@@ -5,7 +5,7 @@ The pipeline of §3.2.3, per channel and vectorised over channels and samples:
 1. detrend (least-squares line) and full-wave rectify: r = |x − (c₀ + c₁ t)|;
 2. smooth: Winter's single-pass critically damped low-pass with the channel's own cut-off
    f_c = 1/(2π EMD) (eq 2.8, Table 3.5; 40 ms → 4.0 Hz where no delay was measured), or the
-   smoothing of another activation model of §2.3.1 (:mod:`cspine_pin.activation`);
+   smoothing of another activation model of §2.3.1 (:mod:`cspine_pin.emg.activation`);
 3. normalise by the channel's peak over all the MVE trials, processed the same way (§4.2.1);
 4. the model's activation dynamics, if it has any (Winter's has none: the envelope is A);
 5. resample onto the kinematic frames (linear interpolation: the envelope is band-limited to a
@@ -28,9 +28,9 @@ import numpy as np
 import yaml
 
 from .activation import ActivationModel, activation_model, cutoff_from_delay_hz
-from .exceptions import InvalidInputError
-from .kinematics import validate_rate
-from .resources import anatomy
+from ..exceptions import InvalidInputError
+from ..model.kinematics import validate_rate
+from ..resources import anatomy
 
 RAW_UNITS: tuple[str, ...] = ("V", "mV", "uV", "counts")
 NORMALISED_UNITS: tuple[str, ...] = ("fraction_mve", "percent_mve")
@@ -468,8 +468,8 @@ def process_emg(recording: EmgRecording, frame_time_s: np.ndarray,
         frame_time_s: (N,) kinematic frame times, on the recording's clock.
         mve: the MVE trials (one recording or several; the peak is taken over all of them), or
             precomputed peaks ``{channel: peak}`` from :func:`mve_peaks`.  Required for raw EMG.
-        model: an activation model name (:data:`cspine_pin.activation.ACTIVATION_MODELS`) or an
-            :class:`~cspine_pin.activation.ActivationModel` with its own parameters.
+        model: an activation model name (:data:`cspine_pin.emg.activation.ACTIVATION_MODELS`) or an
+            :class:`~cspine_pin.emg.activation.ActivationModel` with its own parameters.
         cutoff_hz: the smoothing cut-off, one for all channels or ``{channel: Hz}``; by default
             f_c = 1/(2π EMD) of each channel's electrode in ``emg_map`` (Table 3.5).
         emg_map: the channel map for the cut-offs (default: the thesis's).

@@ -16,7 +16,7 @@ buchanan        dual-pass Butterworth, 6 Hz (Buchanan's e)      eq 2.15, then eq
 ==============  ==============================================  ==================================
 
 The split into a linear *smoothing* and a possibly nonlinear *dynamics* stage is what lets the
-EMG pipeline (:mod:`cspine_pin.emg`) normalise to the MVE peak in between: the nonlinear models
+EMG pipeline (:mod:`cspine_pin.emg.processing`) normalise to the MVE peak in between: the nonlinear models
 (eq 2.9, 2.10, 2.16, 2.17) need an input in [0, 1].  The numerical schemes are the thesis's
 (Figure 2.30): backward Euler for Zajac and Winters-Stark, forward Euler for OpenSim.
 
@@ -35,8 +35,8 @@ import numpy as np
 from scipy.ndimage import maximum_filter1d
 from scipy.signal import bilinear, lfilter, lfilter_zi
 
-from .exceptions import ConvergenceError, InvalidInputError
-from .kinematics import lowpass, validate_rate
+from ..exceptions import ConvergenceError, InvalidInputError
+from ..model.kinematics import lowpass, validate_rate
 
 #: Winter's correction for one pass of a critically damped 2nd-order filter, C = √(2^(1/2n) − 1), n = 1.
 CRITICAL_DAMPING_CORRECTION = math.sqrt(2.0 ** 0.5 - 1.0)
@@ -470,7 +470,7 @@ def activation_model(name: str, **params: Any) -> ActivationModel:
     tau_act_s, beta; opensim and winters_stark: tau_a_s, tau_d_s; buchanan: envelope_cutoff_hz
     (the dual-pass Butterworth of e), gamma1, gamma2, delay_s, nonlinearity ("exponential" =
     eq 2.17 with kappa, "log_linear" = eq 2.16 with c).  Winter's cut-off comes per channel from
-    the electromechanical delays (see :func:`cspine_pin.emg.process_emg`).
+    the electromechanical delays (see :func:`cspine_pin.emg.processing.process_emg`).
     """
     if name not in _DEFAULTS:
         raise InvalidInputError("model", f"unknown activation model {name!r}; known: {', '.join(ACTIVATION_MODELS)}")

@@ -19,9 +19,9 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
-from .anatomy import SEGMENT_JOINT, Anatomy
-from .resources import meshes_dir
-from .scaling import SEGMENTS
+from ..anatomy import SEGMENT_JOINT, Anatomy
+from ...resources import meshes_dir
+from ...model.scaling import SEGMENTS
 
 _M_PER_MM = 1e-3
 

@@ -7,8 +7,8 @@ for one participant, in the files a user would bring:
   postures of :data:`POSTURES` × the 4 helmet conditions of :data:`HELMETS` × repetitions; each
   trial rests in neutral, moves to the target by a minimum-jerk profile, holds it (15 s in the
   thesis), moves back and rests.  Motion capture at 50 Hz: the §4.2.1 markers
-  (:func:`cspine_pin.trial.markers_from_rotations`) with Gaussian noise (0.5 mm SD);
-* **raw EMG** at 1,500 Hz on the 10 channels of §4.2.1 (:func:`cspine_pin.io.thesis_emg_channels`):
+  (:func:`cspine_pin.io.trial.markers_from_rotations`) with Gaussian noise (0.5 mm SD);
+* **raw EMG** at 1,500 Hz on the 10 channels of §4.2.1 (:func:`cspine_pin.io.readers.thesis_emg_channels`):
   band-limited Gaussian noise (20-450 Hz Butterworth) whose amplitude follows each channel's true
   activation, leading it by the electrode's electromechanical delay (Table 3.5), with a per-channel
   gain, a small electrode offset, baseline noise and optional cross-talk from adjacent sites;
@@ -32,9 +32,9 @@ says so in :attr:`SyntheticTrial.solution_status`.  Each channel's true activati
 F_max-weighted mean of the element activations of the muscles it drives on its side (§4.2.2).
 
 **Scale.**  Activation 1 of a channel is the peak of its envelope over the MVE trials, processed as
-§3.2.3 processes them (:func:`cspine_pin.emg.mve_peaks`): the MVE trials are generated first, their
+§3.2.3 processes them (:func:`cspine_pin.emg.processing.mve_peaks`): the MVE trials are generated first, their
 envelope peaks measured, and the posture and MVC trials' EMG amplitude per unit activation set from
-them.  Normalising a trial by its MVE trials (:func:`cspine_pin.emg.process_emg`) therefore returns
+them.  Normalising a trial by its MVE trials (:func:`cspine_pin.emg.processing.process_emg`) therefore returns
 the true activation (to the envelope's noise), and the MVE plateaus themselves sit a little below 1
 (their envelopes' random peaks are 1).  With the default floors the neutral-posture channels of a
 50th-percentile male sit at 1-3 % MVE, the range surface recordings of this population show.
@@ -52,8 +52,8 @@ bitwise the same whichever other trials are generated, and in whatever order.
 
 Files (:func:`write`): C3D (markers in mm, EMG and the load cell as analog channels) or CSV
 (angles, EMG, load cell; header ``time_s`` + named columns), read back by the same readers as a
-user's files (:func:`load_trial`: :func:`cspine_pin.io.trial_from_c3d`,
-:func:`cspine_pin.io.read_trial_csv`), and a ``manifest.csv`` (``mvc_manifest.csv`` for MVC trials)
+user's files (:func:`load_trial`: :func:`cspine_pin.io.readers.trial_from_c3d`,
+:func:`cspine_pin.io.readers.read_trial_csv`), and a ``manifest.csv`` (``mvc_manifest.csv`` for MVC trials)
 for batch runs.
 """
 
@@ -73,17 +73,17 @@ import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.signal import butter, sosfilt
 
-from .emg import ChannelActivation, EmgMap, EmgRecording, mve_peaks, resample_to_frames
-from .exceptions import ConvergenceError, InvalidInputError
-from .files import write_atomically
-from .io import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
-from .kinematics import partition, posture_from_angles, rot_z, rotation_from_angles
-from .model import NeckModel, helmet_names
-from .optimization import Workspace, static_optimization
-from .pipeline import FrameProblem, NeckEvaluator
-from .range_of_motion import ROTATIONS
+from ..emg.processing import ChannelActivation, EmgMap, EmgRecording, mve_peaks, resample_to_frames
+from ..exceptions import ConvergenceError, InvalidInputError
+from ..files import write_atomically
+from ..io.readers import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
+from ..model.kinematics import partition, posture_from_angles, rot_z, rotation_from_angles
+from ..model.neck import NeckModel, helmet_names
+from ..solve.optimization import Workspace, static_optimization
+from ..pipeline import FrameProblem, NeckEvaluator
+from ..model.range_of_motion import ROTATIONS
 from .strength import EXERTIONS
-from .trial import MARKERS, Subject, Trial, markers_from_rotations
+from ..io.trial import MARKERS, Subject, Trial, markers_from_rotations
 
 #: The 7 target postures of §4.2.1, head-thorax angles in degrees, columns (flexion,
 #: lateral_bending, axial_rotation): flexion, bending to the left, rotation to the left positive.
@@ -126,7 +126,7 @@ MVE_EXERTIONS: dict[str, tuple[dict[str, float], dict[str, float]]] = {
                      {"LS": 1.0, "SCM": 0.7, "UT": 0.7, "SPL": 0.6, "CES": 0.6}),
 }
 #: MVC exertions of §4.2.4 against the load cell: the pad exertions of
-#: :data:`cspine_pin.strength.EXERTIONS` (the load's unit direction ON the head and the pad's point,
+#: :data:`cspine_pin.study.strength.EXERTIONS` (the load's unit direction ON the head and the pad's point,
 #: skull frame, m, unscaled, from the C0-C1 centre).
 MVC_EXERTIONS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     name: (direction, point) for name, (direction, point) in EXERTIONS.items() if point is not None}
@@ -211,7 +211,7 @@ class SyntheticTrial:
         kind: ``"posture"`` or ``"mvc"``.
         subject_id: the subject's label (the files' folder).
         posture, helmet, repetition: the condition (MVC trials are in the neutral posture).
-        trial: the :class:`~cspine_pin.trial.Trial` a user would read: noisy markers, raw EMG
+        trial: the :class:`~cspine_pin.io.trial.Trial` a user would read: noisy markers, raw EMG
             (mV, float32 values), the subject's MVE recordings, helmet, subject; for MVC the
             load-cell force (skull frame) at the frames.
         hold_window_s: (start, end) of the hold (MVC: of the force plateau), s; median over it.
@@ -1075,8 +1075,8 @@ def read_manifest(path: str | Path) -> list[ManifestRecord]:
 def load_trial(record: ManifestRecord) -> Trial:
     """Read a written trial back through the readers a user's files go through.
 
-    C3D: :func:`cspine_pin.io.trial_from_c3d` with the MVE files by
-    :func:`cspine_pin.io.emg_from_c3d`; CSV: :func:`cspine_pin.io.read_trial_csv`.  An MVC trial
+    C3D: :func:`cspine_pin.io.readers.trial_from_c3d` with the MVE files by
+    :func:`cspine_pin.io.readers.emg_from_c3d`; CSV: :func:`cspine_pin.io.readers.read_trial_csv`.  An MVC trial
     also gets its load-cell force (:func:`read_load_cell`) at the frames.
     """
     subject = Subject(record.percentile, record.sex)

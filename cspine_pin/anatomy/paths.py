@@ -37,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 from scipy import sparse
 
-from .exceptions import InvalidInputError
+from ..exceptions import InvalidInputError
 
 
 @dataclasses.dataclass(frozen=True)

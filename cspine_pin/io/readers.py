@@ -23,10 +23,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .files import write_atomically
-from .emg import EMG_UNITS, EmgMap, EmgRecording
-from .exceptions import InvalidInputError
-from .kinematics import validate_rate
+from ..files import write_atomically
+from ..emg.processing import EMG_UNITS, EmgMap, EmgRecording
+from ..exceptions import InvalidInputError
+from ..model.kinematics import validate_rate
 from .trial import (ANGLE_NAMES, HEAD_MARKERS, MARKERS, THORAX_MARKERS, Subject, Trial, markers_from_rotations,
                     time_base)
 
@@ -390,7 +390,7 @@ def write_c3d(path: str | Path, data: C3dData) -> None:
 def markers_from_c3d(source: str | Path | C3dData, marker_labels: Mapping[str, str] | None = None) -> dict[str, np.ndarray]:
     """The §4.2.1 markers of a C3D file, ``{role: (N, 3) in m}``.
 
-    ``marker_labels`` maps roles (:data:`cspine_pin.trial.MARKERS`) to the file's point labels;
+    ``marker_labels`` maps roles (:data:`cspine_pin.io.trial.MARKERS`) to the file's point labels;
     by default the labels are the role names, as :func:`write_trial_c3d` writes them.
     """
     data = source if isinstance(source, C3dData) else read_c3d(source)
@@ -429,7 +429,7 @@ def trial_from_c3d(source: str | Path | C3dData, *, marker_labels: Mapping[str, 
         emg_channels: analog labels to read as EMG channels, in order (default: the channels of
             the default map; ``()`` for no EMG).  Other analog channels are ignored.
         emg_units: the EMG's units; default: ANALOG:UNITS of the file, which must then be one of
-            :data:`cspine_pin.emg.EMG_UNITS`.
+            :data:`cspine_pin.emg.processing.EMG_UNITS`.
         exclude_channels: EMG channels to drop (they need not be in the file).
         mve: the subject's MVE recordings (see :func:`emg_from_c3d`).
         trial_fields: other :class:`Trial` fields (helmet, subject, external_*, name) and
@@ -474,7 +474,7 @@ def emg_from_c3d(source: str | Path | C3dData, emg_channels: Sequence[str] | Non
 
 def trial_to_c3d(trial: Trial, marker_labels: Mapping[str, str] | None = None) -> C3dData:
     """The C3D content of a trial: its markers (synthesised from its orientations if it has none:
-    :func:`cspine_pin.trial.markers_from_rotations`, the thorax upright when only angles are known)
+    :func:`cspine_pin.io.trial.markers_from_rotations`, the thorax upright when only angles are known)
     in mm, and its EMG as analog channels, which must start with the frames and hold a whole
     number of samples per frame."""
     labels = {**{r: r for r in MARKERS}, **dict(marker_labels or {})}
@@ -515,7 +515,7 @@ __all__ = ["C3dData", "THESIS_ANGLES_COLUMNS", "THESIS_ANGLES_RATE_HZ", "THESIS_
 
 
 #: ``emg_units`` of :func:`read_trial_files` (``cspine run --emg-units``, a manifest's column) →
-#: :data:`cspine_pin.emg.EMG_UNITS` (raw EMG is normalised by the MVE files).
+#: :data:`cspine_pin.emg.processing.EMG_UNITS` (raw EMG is normalised by the MVE files).
 EMG_UNIT_OPTIONS = {"percent": "percent_mve", "fraction": "fraction_mve", "raw": "mV"}
 
 
@@ -552,7 +552,7 @@ def read_trial_files(*, c3d: str | Path | None = None, neutral: str | Path | Non
     comma-separated text.  ``helmet``, ``percentile`` and ``sex`` override a C3D file's own.
     ``emg_required``: the solver needs EMG.  Errors name the keyword at fault.
     """
-    from .model import validate_helmet
+    from ..model.neck import validate_helmet
 
     channels = _names(emg_channels, "emg_channels")
     if emg_units is not None and emg_units not in EMG_UNIT_OPTIONS:

@@ -2,11 +2,11 @@
 
 One command shows the tool working before a user brings their own data:
 
-1. a :class:`~cspine_pin.synthetic.SyntheticSubject` (50th-percentile male, a seed) performs the
+1. a :class:`~cspine_pin.study.synthetic.SyntheticSubject` (50th-percentile male, a seed) performs the
    protocol of §4.2.1 — 7 postures × 4 helmet conditions × 3 repetitions, 84 trials; ``quick``:
    neutral and 45° flexion under every helmet, once — written as C3D files with their MVE trials
    and a manifest (``DIR/data``), as a laboratory would hand them over;
-2. the manifest goes through :func:`cspine_pin.batch.run_batch` (Dask), the path a user's cohort
+2. the manifest goes through :func:`cspine_pin.study.batch.run_batch` (Dask), the path a user's cohort
    takes: every file read back by the readers, EMG-assisted optimisation (eq 3.31) frame by
    frame, per-trial NetCDF under ``DIR/batch/trials``;
 3. ``DIR/summary.csv``: the median compression and shears of every trial's hold, by level
@@ -21,12 +21,12 @@ Postures this model's muscles cannot hold (the synthetic subject's known solutio
 part of the hold: with the reference geometry, 45° of axial rotation strains the C1-C2 ligaments
 beyond what the rotators can balance, and 30° of extension asks more of the upper-cervical
 flexors than they have) are analysed and reported like the others, but named, with where the
-muscles fall short (:meth:`~cspine_pin.synthetic.SyntheticSubject.hold_shortfall_Nm`), and left out
+muscles fall short (:meth:`~cspine_pin.study.synthetic.SyntheticSubject.hold_shortfall_Nm`), and left out
 of the helmet finding: their loads say nothing about the helmets.
 
 Muscles no electrode drives get a constant 2 % of MVE (``UNDRIVEN``): with the thesis's rule
 (passive force only) this model cannot balance the C0-C1 and C1-C2 moments (see
-:mod:`cspine_pin.synthetic`, whose truth uses the same floor).
+:mod:`cspine_pin.study.synthetic`, whose truth uses the same floor).
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .exceptions import InvalidInputError
-from .files import write_atomically
+from ..exceptions import InvalidInputError
+from ..files import write_atomically
 
 #: The thesis's protocol (§4.2.1) and the subset of ``--quick``.
 FULL_POSTURES: tuple[str, ...] = ("neutral", "lat20", "ext30", "flex45", "rot45", "rot45ext30", "rot45flex45")
@@ -342,7 +342,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
             truth_held.setdefault(posture, []).append(held)
         beyond = [p for p in postures if min(truth_held.get(p, [1.0])) < HELD_FRACTION]
         if beyond:
-            log(f"beyond this model's muscles (the synthetic subject cannot hold them, see cspine_pin.synthetic): "
+            log(f"beyond this model's muscles (the synthetic subject cannot hold them, see cspine_pin.study.synthetic): "
                 f"{', '.join(beyond)}")
         log(f"analysis: {manifest} → {out / 'batch'}")
         options = {"workers": 0} if client is None else {"scheduler": client}
@@ -350,7 +350,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     combined = pd.read_csv(out / "batch" / "summary.csv")
     summary = combined[list(SUMMARY_COLUMNS)].copy()
     write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))
-    from .model import NeckModel
+    from ..model.neck import NeckModel
     levels = NeckModel.build().levels
     figs = _figures(summary, levels, out / "figures", beyond)
     result = DemoResult(out, summary, findings(summary, levels, exclude=beyond), figs, list(batch.failed),

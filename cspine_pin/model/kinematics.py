@@ -24,8 +24,8 @@ from scipy.interpolate import make_interp_spline
 from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
-from .exceptions import ConvergenceError, InvalidInputError, OutOfRangeOfMotionError
-from .model import NeckModel
+from ..exceptions import ConvergenceError, InvalidInputError, OutOfRangeOfMotionError
+from .neck import NeckModel
 from .range_of_motion import LEVELS, ROTATIONS
 
 ORTHONORMAL_TOL = 1e-6

@@ -45,9 +45,9 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
-from .exceptions import InvalidInputError
-from .files import write_atomically
-from .pipeline import COMPONENTS
+from ..exceptions import InvalidInputError
+from ..files import write_atomically
+from ..pipeline import COMPONENTS
 
 #: Environment that pins BLAS and OpenMP to one thread (read when the libraries load): the workers'.
 ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -62,7 +62,7 @@ RUN_COLUMNS: tuple[str, ...] = ("solver", "undriven", "undriven_value", "hold_st
 SUBJECT_COLUMNS: tuple[str, ...] = ("helmet", "percentile", "sex")
 #: Columns that describe a trial's condition and are carried into summary.csv, as are unknown ones.
 CONDITION_COLUMNS: tuple[str, ...] = ("subject", *SUBJECT_COLUMNS, "posture", "repetition")
-#: Columns of a manifest of MVC trials (cspine_pin.synthetic's mvc_manifest.csv): refused, not run without their force.
+#: Columns of a manifest of MVC trials (cspine_pin.study.synthetic's mvc_manifest.csv): refused, not run without their force.
 LOAD_CELL_COLUMNS: tuple[str, ...] = ("force", "force_frame", "load_point_x_m", "load_point_y_m", "load_point_z_m")
 #: Every column the manifest knows; any other is a condition.
 MANIFEST_COLUMNS: tuple[str, ...] = ("trial", *FILE_COLUMNS, *READER_COLUMNS, *RUN_COLUMNS, *CONDITION_COLUMNS)
@@ -173,12 +173,12 @@ def _number(text: str, field: str) -> float:
 
 def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> TrialSpec:
     """A TrialSpec from a row of stripped cells ('' = not given); InvalidInputError names line and column."""
-    from .io import EMG_UNIT_OPTIONS
-    from .emg import UNDRIVEN_RULES, validate_undriven
-    from .kinematics import validate_rate
-    from .model import validate_helmet
-    from .optimization import SOLVERS
-    from .scaling import validate_percentile, validate_sex
+    from ..io.readers import EMG_UNIT_OPTIONS
+    from ..emg.processing import UNDRIVEN_RULES, validate_undriven
+    from ..model.kinematics import validate_rate
+    from ..model.neck import validate_helmet
+    from ..solve.optimization import SOLVERS
+    from ..model.scaling import validate_percentile, validate_sex
 
     trial = row.get("trial", "")
 
@@ -377,8 +377,8 @@ def _evaluator(percentile: float, sex: str, helmet: str):
     A pool rather than one evaluator per subject: with several threads per worker two trials of
     one subject must not share the evaluator's workspaces.
     """
-    from .model import NeckModel
-    from .pipeline import NeckEvaluator
+    from ..model.neck import NeckModel
+    from ..pipeline import NeckEvaluator
 
     key = (float(percentile), sex, helmet)
     with _EVALUATORS_LOCK:
@@ -407,7 +407,7 @@ def warm_up(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -
     import netCDF4  # noqa: F401
 
     from .benchmark import BENCH_UNDRIVEN, bench_trial
-    from .pipeline import run_trial
+    from ..pipeline import run_trial
 
     rule, value = BENCH_UNDRIVEN
     with _evaluator(percentile, sex, helmet) as ev:
@@ -415,11 +415,11 @@ def warm_up(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -
 
 
 def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
-    """The :class:`~cspine_pin.trial.Trial` of a manifest row, read as ``cspine run`` reads its options.
+    """The :class:`~cspine_pin.io.trial.Trial` of a manifest row, read as ``cspine run`` reads its options.
 
     Named by the trial id.  InvalidInputErrors about options name the manifest's columns.
     """
-    from .io import read_trial_files
+    from ..io.readers import read_trial_files
 
     # errors name the keyword, which is the manifest's column
     trial = read_trial_files(
@@ -505,7 +505,7 @@ def run_one(spec: TrialSpec, out_dir: str | Path, settings: RunSettings, fingerp
     """
     import dask
 
-    from .pipeline import run_trial
+    from ..pipeline import run_trial
 
     start = time.perf_counter()
     trials_dir = Path(out_dir) / TRIALS_DIR
@@ -583,7 +583,7 @@ class BatchResult:
 
 def fingerprint(spec: TrialSpec, settings: RunSettings) -> str:
     """A digest of what a trial's result depends on: its row, its settings, its files' sizes and mtimes."""
-    from . import __version__
+    from .. import __version__
 
     files = []
     for p in spec.files:
@@ -723,8 +723,8 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     Returns a :class:`BatchResult`.  Raises InvalidInputError for a bad manifest or argument,
     before anything runs; a trial's own failure is recorded and the others go on.
     """
-    from .emg import validate_undriven
-    from .optimization import SOLVERS
+    from ..emg.processing import validate_undriven
+    from ..solve.optimization import SOLVERS
 
     started = time.perf_counter()
     if solver not in SOLVERS:

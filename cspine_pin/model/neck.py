@@ -16,9 +16,9 @@ import numpy as np
 import pinocchio as pin
 import xacro
 
-from .exceptions import InvalidInputError, ModelBuildError
+from ..exceptions import InvalidInputError, ModelBuildError
 from .range_of_motion import LEVELS, ROTATIONS
-from .resources import anatomy, meshes_dir, xacro_path
+from ..resources import anatomy, meshes_dir, xacro_path
 from .scaling import SEGMENTS, format_factors, segment_scale_factors, validate_percentile, validate_sex
 
 TRANSLATIONS: tuple[str, ...] = ("ap_shear", "ml_shear", "compression")

@@ -1,0 +1,1 @@
+"""The multibody model of a subject: scaling (eq 3.1), ranges of motion, the NeckModel, kinematics and inverse dynamics."""

@@ -1,0 +1,1 @@
+"""The indeterminacy solvers (eq 3.29-3.31)."""
