@@ -40,6 +40,8 @@ import yaml
 from scipy.optimize import least_squares
 from scipy.special import erf
 
+from cspine_pin.model.kinematics import rot_y, rot_z
+
 ROOT = Path(__file__).resolve().parents[1]
 ANATOMY = ROOT / "models" / "anatomy"
 OUT = ANATOMY / "ligaments.yaml"
@@ -256,14 +258,8 @@ N_ELEMENTS = {"ALL": 10, "PLL": 10, "LF": 6, "CL": 8, "ISL": 5, "TM": 12, "TL": 
 
 # Frames
 
-def rot_y(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def rot_z(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rot_about(axis: np.ndarray, deg: float) -> np.ndarray:
@@ -291,7 +287,7 @@ class Skeleton:
         for seg in ORDER[1:]:
             e = segments[seg]
             r_p, o_p = self.pose[e["parent"]]
-            self.pose[seg] = (r_p @ rot_y(float(e["pitch_in_parent_deg"])),
+            self.pose[seg] = (r_p @ rot_y(np.radians(float(e["pitch_in_parent_deg"]))),
                               o_p + r_p @ np.asarray(e["cor_in_parent_mm"], float))
 
     def to_t1(self, seg: str, p: np.ndarray) -> np.ndarray:
@@ -387,7 +383,7 @@ def facet_rim(seg: str, lm: dict, which: str, side: str, theta_deg: float) -> np
     ex = np.array([1.0, 0.0, 0.0])
     if seg == "C1":
         if which == "sup":
-            yaw = rot_z(-sgn * 25.0)
+            yaw = rot_z(np.radians(-sgn * 25.0))
             u = yaw @ np.array([10.0, 0.0, 0.0])
             v = rot_about(yaw @ ex, sgn * 15.0) @ (yaw @ np.array([0.0, 5.5, 0.0]))
         else:
@@ -409,7 +405,7 @@ def condyle_surface(lm: dict, side: str, theta_deg: float, lat_deg: float) -> np
     25 deg) whose lowest point is the condyle landmark; theta round it as for the facets, lat the
     latitude (-90 = the landmark)."""
     sgn = 1.0 if side == "left" else -1.0
-    yaw = rot_z(-sgn * 25.0)
+    yaw = rot_z(np.radians(-sgn * 25.0))
     centre = lm[f"condyle_{side}"] + np.array([0.0, 0.0, 7.0])
     t, b = math.radians(theta_deg), math.radians(lat_deg)
     return (centre + math.cos(b) * math.cos(t) * (yaw @ np.array([10.0, 0.0, 0.0]))
@@ -552,7 +548,7 @@ class Author:
         self._reported = 0
         # A vertebra whose body is pitched within its own frame (``body_tilt_deg``, T1: the T1
         # slope) is shaped upright in the body's frame and pitched back, as the meshes are.
-        self.pitch = {s: rot_y(float(e.get("body_tilt_deg", 0.0))) for s, e in sk.segments.items()}
+        self.pitch = {s: rot_y(np.radians(float(e.get("body_tilt_deg", 0.0)))) for s, e in sk.segments.items()}
         self.lm = {s: {k: self.pitch[s].T @ v for k, v in marks.items()} for s, marks in sk.lm.items()}
 
     def add(self, lig: "Ligament", points: list, note: str) -> None:

@@ -40,6 +40,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from cspine_pin.model.kinematics import rot_y
+
 ROOT = Path(__file__).resolve().parents[1]
 ANATOMY = ROOT / "models" / "anatomy"
 ORDER = ("T1", "C7", "C6", "C5", "C4", "C3", "C2", "C1", "skull")
@@ -49,9 +51,6 @@ MOORE = "Moore and Dalley 2005 (Clinically Oriented Anatomy)"
 T28 = "Table 2.8 (Kamibayashi and Richmond 1998; Van Ee et al. 2000; Pearson et al. 2010)"
 
 
-def rot_y(deg: float) -> np.ndarray:
-    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def r3(v) -> list[float]:
@@ -71,7 +70,7 @@ class Geometry:
                 self.R[seg], self.o[seg] = np.eye(3), np.zeros(3)
                 continue
             rp, op = self.R[e["parent"]], self.o[e["parent"]]
-            self.R[seg] = rp @ rot_y(float(e["pitch_in_parent_deg"]))
+            self.R[seg] = rp @ rot_y(np.radians(float(e["pitch_in_parent_deg"])))
             self.o[seg] = op + rp @ np.asarray(e["cor_in_parent_mm"], dtype=float)
 
     def lm(self, seg: str, name: str) -> np.ndarray:
@@ -206,7 +205,7 @@ def thoracic_landmarks(L: Landmarks) -> None:
         a = np.radians(slope - column_less)
         tilt = slope - tilt_less
         centre = centre + spacing * np.array([-np.sin(a), 0.0, -np.cos(a)])
-        R = rot_y(tilt)                                   # the vertebra's own axes in the T1 frame
+        R = rot_y(np.radians(tilt))                                   # the vertebra's own axes in the T1 frame
         ax, up = R @ [1.0, 0.0, 0.0], R @ [0.0, 0.0, 1.0]
         post_wall = centre - 0.5 * depth * ax
         canal_post = post_wall - THORACIC_CANAL_MM * ax

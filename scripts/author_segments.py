@@ -27,6 +27,8 @@ import numpy as np
 import yaml
 from scipy.optimize import least_squares
 
+from cspine_pin.model.kinematics import rot_y
+
 ANATOMY = Path(__file__).resolve().parents[1] / "models" / "anatomy"
 VERTEBRAE = ["C7", "C6", "C5", "C4", "C3", "C2", "C1"]
 LEVEL_BELOW = {"C7": "C7-T1", "C6": "C6-C7", "C5": "C5-C6", "C4": "C4-C5", "C3": "C3-C4",
@@ -41,9 +43,6 @@ CANAL_MM = {"C3": (14.5, 23.5), "C4": (14.5, 24.0), "C5": (14.5, 24.5), "C6": (1
 SPA_DEG = {"C2": 10.7, "C3": 14.4, "C4": 12.1, "C5": 6.1, "C6": 3.8, "C7": 7.3}   # Table 2.1
 
 
-def rot_y(deg: float) -> np.ndarray:
-    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def load() -> tuple[dict, dict]:
@@ -80,7 +79,7 @@ class Builder:
         self.tilt = ref["endplate_tilt_deg"]
         self.origin = {"T1": self.cor["C7-T1"]}
         self.origin.update({seg: self.cor[LEVEL_BELOW[seg]] for seg in LEVEL_BELOW})
-        self.rot = {seg: rot_y(t) for seg, t in self.tilt.items()}
+        self.rot = {seg: rot_y(np.radians(t)) for seg, t in self.tilt.items()}
         self.points: dict[str, dict[str, np.ndarray]] = {}
 
     def to_global(self, seg: str, p_local: np.ndarray) -> np.ndarray:
@@ -103,7 +102,7 @@ class Builder:
         aligned with the thorax).  The posterior wall lines up with the vertebra below (no step-off)
         as far as the centre of rotation stays 6-10 mm anterior of it.
         """
-        tilt = rot_y(body_tilt_deg)
+        tilt = rot_y(np.radians(body_tilt_deg))
         a, h_a = body_profile(dim)
         s = tilt.T @ self.superior_cor_local(seg)
         pbh = dim["PBH"]

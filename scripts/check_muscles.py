@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from cspine_pin.model.kinematics import rot_y
+
 ROOT = Path(__file__).resolve().parents[1]
 ANATOMY = ROOT / "models" / "anatomy"
 MESHES = ROOT / "models" / "meshes"
@@ -56,9 +58,6 @@ VASAVADA_SET = ("sternocleidomastoid", "upper_trapezius", "splenius_capitis", "s
 TYPICAL_C4C5 = {"sternocleidomastoid": (10, 30), "semispinalis_capitis": (30, 50), "splenius_capitis": (20, 40)}
 
 
-def rot_y(deg: float) -> np.ndarray:
-    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 class Dataset:
@@ -73,7 +72,7 @@ class Dataset:
                 self.R[seg], self.o[seg] = np.eye(3), np.zeros(3)
                 continue
             rp, op = self.R[e["parent"]], self.o[e["parent"]]
-            self.R[seg] = rp @ rot_y(float(e["pitch_in_parent_deg"]))
+            self.R[seg] = rp @ rot_y(np.radians(float(e["pitch_in_parent_deg"])))
             self.o[seg] = op + rp @ np.asarray(e["cor_in_parent_mm"], dtype=float)
         self.marks = {seg: {k: np.asarray(v, float) for k, v in e["landmarks_mm"].items()}
                       for seg, e in self.segments.items()}

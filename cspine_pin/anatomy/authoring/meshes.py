@@ -17,13 +17,17 @@ solid differently: other vertex counts, the same surface).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
-import manifold3d
 import numpy as np
 import trimesh
 from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
+
+from ...model.kinematics import rot_y, rot_z
+from .shapes import (difference, ellipsoid_points_mm, elliptic_cylinder_mm, facet_disc_mm, hull,
+                     octagon_section_mm, ring_mm, rotation_about, strut_mm, sweep, tidy_mm,
+                     tip_ellipsoid_points_mm, union, unit)
 
 __all__ = ["build_bone_meshes", "surface_deviation_m", "segment_pose_in_frame",
            "landmarks_in_frame_mm", "M_PER_MM", "SEGMENTS", "TYPICAL_VERTEBRAE"]
@@ -32,9 +36,8 @@ M_PER_MM = 1e-3
 TYPICAL_VERTEBRAE = ("T1", "C7", "C6", "C5", "C4", "C3")
 SEGMENTS = ("T1", "C7", "C6", "C5", "C4", "C3", "C2", "C1", "skull")
 
-# Tessellation.  Multiples of 4 so that rings have vertices exactly at their four extreme points,
-# which is where the landmarks lie.
-_RING_POINTS = 28
+# Tessellation: multiples of 4, as shapes.RING_POINTS, so that rings have vertices at the
+# landmarks that bound them.
 _BODY_RING_POINTS = 32
 _SWEEP_STATIONS_ATLAS = 40
 _SWEEP_STATIONS_LAMINA = 14
@@ -55,8 +58,6 @@ _CANAL_CUT_ANTERIOR_CLEARANCE_MM = 0.3
 # Swept bands start this far inside the hole they surround; the hole's own cut then forms the
 # inner wall, and the band never meets the cut tangentially.
 _BAND_INNER_OVERLAP_MM = 0.5
-# Final clean-up: surfaces may move by at most this much (mm) to drop tiny edges.
-_TIDY_TOLERANCE_MM = 0.01
 # Vertices closer than this (metres) would be welded when an STL file is read back.
 _MIN_VERTEX_GAP_M = 1e-7
 
@@ -65,23 +66,13 @@ _MIN_VERTEX_GAP_M = 1e-7
 # Frames
 # --------------------------------------------------------------------------------------------
 
-def _rot_y(deg: float) -> np.ndarray:
-    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rot_z(deg: float) -> np.ndarray:
-    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _pose_in_root(segments: Mapping, name: str) -> tuple[np.ndarray, np.ndarray]:
     """Rotation and origin (mm) of segment ``name`` in the frame of the chain's root (T1)."""
     entry = segments[name]
     if "parent" not in entry:
         return np.eye(3), np.zeros(3)
     r_parent, o_parent_mm = _pose_in_root(segments, entry["parent"])
-    r_in_parent = _rot_y(float(entry["pitch_in_parent_deg"]))
+    r_in_parent = rot_y(np.radians(float(entry["pitch_in_parent_deg"])))
     o_in_parent_mm = np.asarray(entry["cor_in_parent_mm"], dtype=float)
     return r_parent @ r_in_parent, o_parent_mm + r_parent @ o_in_parent_mm
 
@@ -103,115 +94,6 @@ def landmarks_in_frame_mm(segments: Mapping, name: str, frame: str) -> dict[str,
     rot, origin_mm = segment_pose_in_frame(segments, name, frame)
     return {k: origin_mm + rot @ np.asarray(v, dtype=float)
             for k, v in segments[name]["landmarks_mm"].items()}
-
-
-# --------------------------------------------------------------------------------------------
-# Primitives (all in mm)
-# --------------------------------------------------------------------------------------------
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
-
-
-def _ring_mm(centre_mm: np.ndarray, half_u_mm: np.ndarray, half_v_mm: np.ndarray,
-             n: int = _RING_POINTS, exponent: float = 2.0) -> np.ndarray:
-    """``n`` points of the superellipse ``centre + u c(t) + v s(t)`` (exponent 2: an ellipse).
-
-    ``half_u_mm`` and ``half_v_mm`` are the semi-axis vectors; the first point is ``centre + u``.
-    """
-    t = 2.0 * np.pi * np.arange(n) / n
-    c, s = np.cos(t), np.sin(t)
-    c = np.sign(c) * np.abs(c) ** (2.0 / exponent)
-    s = np.sign(s) * np.abs(s) ** (2.0 / exponent)
-    return centre_mm + np.outer(c, half_u_mm) + np.outer(s, half_v_mm)
-
-
-def _ellipsoid_points_mm(centre_mm: np.ndarray, semi_axes_mm: Sequence[np.ndarray],
-                         n_lon: int = 16, n_lat: int = 8) -> np.ndarray:
-    """Points of an ellipsoid with semi-axis vectors ``(a, b, c)``, poles at ``centre +/- c``."""
-    a, b, c = (np.asarray(x, dtype=float) for x in semi_axes_mm)
-    pts = [centre_mm + c, centre_mm - c]
-    for i in range(1, n_lat):
-        phi = np.pi * i / n_lat - np.pi / 2.0
-        for j in range(n_lon):
-            lam = 2.0 * np.pi * j / n_lon
-            pts.append(centre_mm + np.cos(phi) * (np.cos(lam) * a + np.sin(lam) * b)
-                       + np.sin(phi) * c)
-    return np.array(pts)
-
-
-def _hull(*point_sets_mm: np.ndarray) -> trimesh.Trimesh:
-    """Convex hull of the union of the given point sets."""
-    return trimesh.convex.convex_hull(np.vstack(point_sets_mm))
-
-
-def _sweep(sections_mm: Sequence[np.ndarray], closed: bool) -> trimesh.Trimesh:
-    """Tube through cross-sections of equal point count, in order; capped at the ends if open.
-
-    The sections must be convex planar polygons that do not cut one another (true for sections
-    placed along the outward normals of a convex curve, which is how the callers use it).
-    """
-    k, m = len(sections_mm[0]), len(sections_mm)
-    vertices = np.vstack(sections_mm)
-    faces = []
-    for i in range(m if closed else m - 1):
-        j = (i + 1) % m
-        for a in range(k):
-            b = (a + 1) % k
-            faces += [[i * k + a, i * k + b, j * k + b], [i * k + a, j * k + b, j * k + a]]
-    if not closed:
-        last = (m - 1) * k
-        for a in range(1, k - 1):
-            faces.append([0, a + 1, a])
-            faces.append([last, last + a, last + a + 1])
-    mesh = trimesh.Trimesh(vertices, np.array(faces), process=False)
-    if mesh.volume < 0.0:
-        mesh.invert()
-    return mesh
-
-
-def _octagon_section_mm(origin_mm: np.ndarray, radial: np.ndarray, r0_mm: float, r1_mm: float,
-                        z0_mm: float, z1_mm: float, chamfer: float = 0.28) -> np.ndarray:
-    """Chamfered rectangle in the vertical plane through ``origin`` along the unit ``radial``.
-
-    Spans ``r0..r1`` along ``radial`` and absolute heights ``z0..z1``; ``chamfer`` is the corner
-    cut as a fraction of the smaller side.  Points run around the section in a fixed order.
-    """
-    c = chamfer * min(r1_mm - r0_mm, z1_mm - z0_mm)
-    rz = [(r0_mm + c, z0_mm), (r1_mm - c, z0_mm), (r1_mm, z0_mm + c), (r1_mm, z1_mm - c),
-          (r1_mm - c, z1_mm), (r0_mm + c, z1_mm), (r0_mm, z1_mm - c), (r0_mm, z0_mm + c)]
-    base = np.array([origin_mm[0], origin_mm[1], 0.0])
-    return np.array([base + r * radial + np.array([0.0, 0.0, z]) for r, z in rz])
-
-
-def _elliptic_cylinder_mm(centre_xy_mm: np.ndarray, half_x_mm: float, half_y_mm: float,
-                          z0_mm: float, z1_mm: float, n: int = _RING_POINTS) -> trimesh.Trimesh:
-    """Vertical elliptic cylinder (axis along the segment's z) from ``z0`` to ``z1``."""
-    ex, ey = np.array([half_x_mm, 0.0, 0.0]), np.array([0.0, half_y_mm, 0.0])
-    lo = _ring_mm(np.array([centre_xy_mm[0], centre_xy_mm[1], z0_mm]), ex, ey, n)
-    hi = _ring_mm(np.array([centre_xy_mm[0], centre_xy_mm[1], z1_mm]), ex, ey, n)
-    return _hull(lo, hi)
-
-
-def _union(meshes: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
-    return trimesh.boolean.union(list(meshes), engine="manifold")
-
-
-def _difference(mesh: trimesh.Trimesh, *cutters: trimesh.Trimesh) -> trimesh.Trimesh:
-    return trimesh.boolean.difference([mesh, *cutters], engine="manifold")
-
-
-def _tidy_mm(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """Collapse the sub-micrometre edges and slivers that booleans of near-touching parts leave.
-
-    Manifold's simplification keeps the mesh manifold and moves no surface by more than
-    ``_TIDY_TOLERANCE_MM``.
-    """
-    solid = manifold3d.Manifold(mesh=manifold3d.Mesh(
-        vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
-        tri_verts=np.asarray(mesh.faces, dtype=np.uint32)))
-    out = solid.simplify(_TIDY_TOLERANCE_MM).to_mesh()
-    return trimesh.Trimesh(out.vert_properties[:, :3], out.tri_verts, process=False)
 
 
 def _landmarks_mm(entry: Mapping) -> dict[str, np.ndarray]:
@@ -237,7 +119,7 @@ def _vertebral_body_mm(lm: Mapping[str, np.ndarray]) -> trimesh.Trimesh:
     else:
         sup_v = inf_v
     n, e = _BODY_RING_POINTS, _BODY_SUPERELLIPSE_EXPONENT
-    return _hull(_ring_mm(inf_c, inf_u, inf_v, n, e), _ring_mm(sup_c, sup_u, sup_v, n, e))
+    return hull(ring_mm(inf_c, inf_u, inf_v, n, e), ring_mm(sup_c, sup_u, sup_v, n, e))
 
 
 def _canal_ellipse_mm(lm: Mapping[str, np.ndarray]) -> tuple[np.ndarray, float, float]:
@@ -247,52 +129,6 @@ def _canal_ellipse_mm(lm: Mapping[str, np.ndarray]) -> tuple[np.ndarray, float, 
     half_x = 0.5 * (lm["canal_ant"][0] - lm["canal_post"][0])
     half_y = 0.5 * (lm["canal_left"][1] - lm["canal_right"][1])
     return centre, half_x, half_y
-
-
-def _facet_disc_mm(centre_mm: np.ndarray, inclination_deg: float, half_length_mm: float,
-                   half_width_mm: float, roll_deg: float = 0.0) -> np.ndarray:
-    """Elliptic disc of a facet surface.
-
-    The disc rises anteriorly at ``inclination_deg`` to the segment's x axis and is rolled by
-    ``roll_deg`` about that slope direction (positive: its left edge up).
-    """
-    a = np.radians(inclination_deg)
-    slope = np.array([np.cos(a), 0.0, np.sin(a)])
-    lateral = _rot_about(slope, roll_deg) @ np.array([0.0, 1.0, 0.0])
-    return _ring_mm(centre_mm, half_length_mm * slope, half_width_mm * lateral, 16)
-
-
-def _rot_about(axis: np.ndarray, deg: float) -> np.ndarray:
-    """Rotation matrix about the unit ``axis`` by ``deg`` (Rodrigues)."""
-    k = _unit(axis)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    t = np.radians(deg)
-    return np.eye(3) + np.sin(t) * kx + (1.0 - np.cos(t)) * kx @ kx
-
-
-def _strut_mm(p0_mm: np.ndarray, p1_mm: np.ndarray, half_h0_mm: float, half_w0_mm: float,
-              half_h1_mm: float, half_w1_mm: float) -> trimesh.Trimesh:
-    """Tapered strut from ``p0`` to ``p1``: hull of two end ellipses normal to the strut.
-
-    ``half_h`` is the semi-axis closest to the segment's z, ``half_w`` the horizontal one.
-    """
-    d = _unit(p1_mm - p0_mm)
-    up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    w = _unit(np.cross(d, up))
-    h = np.cross(w, d)
-    return _hull(_ring_mm(p0_mm, half_h0_mm * h, half_w0_mm * w, 16),
-                 _ring_mm(p1_mm, half_h1_mm * h, half_w1_mm * w, 16))
-
-
-def _tip_ellipsoid_mm(tip_mm: np.ndarray, direction: np.ndarray, half_d_mm: float,
-                      half_y_mm: float, half_v_mm: float) -> np.ndarray:
-    """Points of an ellipsoid whose extreme point along ``direction`` is ``tip_mm``."""
-    d = _unit(direction)
-    y = np.array([0.0, 1.0, 0.0])
-    v = _unit(np.cross(d, y))
-    y = np.cross(v, d)
-    return _ellipsoid_points_mm(tip_mm - half_d_mm * d, (half_v_mm * v, half_y_mm * y, half_d_mm * d),
-                                12, 6)
 
 
 def _vertebra_sizes_mm(name: str, lm: Mapping[str, np.ndarray]) -> dict[str, float]:
@@ -328,19 +164,19 @@ def _neural_arch_mm(name: str, lm: Mapping[str, np.ndarray]) -> list[trimesh.Tri
         if name == "C2":
             # The axis's superior facets are large, nearly horizontal shelves facing up and
             # laterally beside the dens; its inferior facets are typical.
-            sup_disc = _facet_disc_mm(f_sup, 0.0, 7.5, 6.5, roll_deg=-sgn * 15.0)
+            sup_disc = facet_disc_mm(f_sup, 0.0, 7.5, 6.5, roll_deg=-sgn * 15.0)
         else:
-            sup_disc = _facet_disc_mm(f_sup, incl, _FACET_HALF_LENGTH_MM, _FACET_HALF_WIDTH_MM)
-        inf_disc = _facet_disc_mm(f_inf, incl, _FACET_HALF_LENGTH_MM, _FACET_HALF_WIDTH_MM)
+            sup_disc = facet_disc_mm(f_sup, incl, _FACET_HALF_LENGTH_MM, _FACET_HALF_WIDTH_MM)
+        inf_disc = facet_disc_mm(f_inf, incl, _FACET_HALF_LENGTH_MM, _FACET_HALF_WIDTH_MM)
         pillar_c = 0.5 * (f_sup + f_inf)
         # A horizontal waist section keeps the pillar a block rather than a thin lozenge when
         # the facet centres lie almost straight above one another.
-        waist = _ring_mm(pillar_c, np.array([_FACET_HALF_WIDTH_MM, 0.0, 0.0]),
+        waist = ring_mm(pillar_c, np.array([_FACET_HALF_WIDTH_MM, 0.0, 0.0]),
                          np.array([0.0, _FACET_HALF_WIDTH_MM, 0.0]), 16)
-        parts.append(_hull(sup_disc, inf_disc, waist))
+        parts.append(hull(sup_disc, inf_disc, waist))
 
         corner = np.array([x_post + 0.25 * body_depth, sgn * 0.75 * body_half_w, z_mid])
-        parts.append(_strut_mm(corner, np.array([pillar_c[0], pillar_c[1], z_mid]),
+        parts.append(strut_mm(corner, np.array([pillar_c[0], pillar_c[1], z_mid]),
                                size["pedicle_half_h"], size["pedicle_half_w"],
                                size["pedicle_half_h"] * 1.1, size["pedicle_half_w"] * 1.1))
 
@@ -350,36 +186,36 @@ def _neural_arch_mm(name: str, lm: Mapping[str, np.ndarray]) -> list[trimesh.Tri
         ex, ez = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
         root_body = np.array([tp[0] + 1.0, sgn * 0.8 * body_half_w, tp[2]])
         root_pillar = np.array([pillar_c[0], pillar_c[1] + sgn * 2.0, tp[2]])
-        parts.append(_hull(_ring_mm(root_body, ap_r * ex, h_r * ez, 16),
-                           _ring_mm(root_pillar, 0.8 * ap_r * ex, h_r * ez, 16),
-                           _ring_mm(tp, ap_t * ex, h_t * ez, 16)))
+        parts.append(hull(ring_mm(root_body, ap_r * ex, h_r * ez, 16),
+                           ring_mm(root_pillar, 0.8 * ap_r * ex, h_r * ez, 16),
+                           ring_mm(tp, ap_t * ex, h_t * ez, 16)))
 
     # Laminae: a band following the canal wall round its posterior half, pillar to pillar.
     stations = []
     t_lam, h_lam = size["lamina_thickness"], size["lamina_height"]
     for theta in np.linspace(0.5 * np.pi, 1.5 * np.pi, _SWEEP_STATIONS_LAMINA):
         p = canal_c + np.array([canal_ax * np.cos(theta), canal_ay * np.sin(theta), 0.0])
-        normal = _unit(np.array([np.cos(theta) / canal_ax, np.sin(theta) / canal_ay, 0.0]))
-        stations.append(_octagon_section_mm(p, normal, -_BAND_INNER_OVERLAP_MM, t_lam,
+        normal = unit(np.array([np.cos(theta) / canal_ax, np.sin(theta) / canal_ay, 0.0]))
+        stations.append(octagon_section_mm(p, normal, -_BAND_INNER_OVERLAP_MM, t_lam,
                                             z_mid - 0.5 * h_lam, z_mid + 0.5 * h_lam))
-    parts.append(_sweep(stations, closed=False))
+    parts.append(sweep(stations, closed=False))
     # A short strut joins each end of the band to its pillar.  At C3-T1 it lies inside the
     # pillar; C2's pillars stand well forward of the canal's widest point, and there it is the
     # pars interarticularis.
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         end = canal_c + np.array([0.0, sgn * (canal_ay + 0.5 * t_lam), 0.0])
         pillar_c = 0.5 * (lm[f"facet_sup_{side}"] + lm[f"facet_inf_{side}"])
-        parts.append(_strut_mm(end, pillar_c, 0.5 * h_lam, 0.5 * t_lam, 0.5 * h_lam,
+        parts.append(strut_mm(end, pillar_c, 0.5 * h_lam, 0.5 * t_lam, 0.5 * h_lam,
                                0.5 * t_lam))
 
     # Spinous process: tapered from the laminar junction behind the canal to sp_tip.
     base = np.array([lm["canal_post"][0] - 0.5 * t_lam, 0.0, z_mid])
     tip = lm["sp_tip"]
-    d = _unit(tip - base)
-    v = _unit(np.cross(d, np.array([0.0, 1.0, 0.0])))
-    base_ring = _ring_mm(base, 0.5 * h_lam * v, np.array([0.0, size["sp_base_half_w"], 0.0]), 16)
+    d = unit(tip - base)
+    v = unit(np.cross(d, np.array([0.0, 1.0, 0.0])))
+    base_ring = ring_mm(base, 0.5 * h_lam * v, np.array([0.0, size["sp_base_half_w"], 0.0]), 16)
     r_tip = size["sp_tip_half"]
-    parts.append(_hull(base_ring, _tip_ellipsoid_mm(tip, d, r_tip, 1.2 * r_tip, r_tip)))
+    parts.append(hull(base_ring, tip_ellipsoid_points_mm(tip, d, r_tip, 1.2 * r_tip, r_tip)))
     return parts
 
 
@@ -387,18 +223,18 @@ def _canal_cut_mm(lm: Mapping[str, np.ndarray], z0_mm: float, z1_mm: float) -> t
     """The spinal canal as a vertical elliptic cylinder, its front kept off the body's wall."""
     canal_c, canal_ax, canal_ay = _canal_ellipse_mm(lm)
     shrink = 0.5 * _CANAL_CUT_ANTERIOR_CLEARANCE_MM
-    return _elliptic_cylinder_mm(canal_c[:2] - np.array([shrink, 0.0]), canal_ax - shrink,
+    return elliptic_cylinder_mm(canal_c[:2] - np.array([shrink, 0.0]), canal_ax - shrink,
                                  canal_ay, z0_mm, z1_mm, 32)
 
 
 def _vertebra_mm(name: str, lm: Mapping[str, np.ndarray]) -> trimesh.Trimesh:
     """A typical vertebra (T1, C3-C7) or, with its dens added after the canal cut, the axis C2."""
     body = _vertebral_body_mm(lm)
-    bone = _union([body, *_neural_arch_mm(name, lm)])
+    bone = union([body, *_neural_arch_mm(name, lm)])
     z_lo, z_hi = bone.bounds[:, 2]
-    bone = _difference(bone, _canal_cut_mm(lm, z_lo - 5.0, z_hi + 5.0))
+    bone = difference(bone, _canal_cut_mm(lm, z_lo - 5.0, z_hi + 5.0))
     if name == "C2":
-        bone = _union([bone, _dens_mm(lm)])
+        bone = union([bone, _dens_mm(lm)])
     return bone
 
 
@@ -415,13 +251,13 @@ def _dens_mm(lm: Mapping[str, np.ndarray]) -> trimesh.Trimesh:
     r_ml = 0.5 * float(lm["dens_left"][1] - lm["dens_right"][1])
     ex, ey = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     axis = tip - base
-    sections = [_ring_mm(base - 3.0 / axis[2] * axis, 0.9 * r_ap * ex, 0.9 * r_ml * ey),
-                _ring_mm(base + 0.3 * axis, 0.88 * r_ap * ex, 0.88 * r_ml * ey),
-                _ring_mm(upper, r_ap * ex, r_ml * ey)]
+    sections = [ring_mm(base - 3.0 / axis[2] * axis, 0.9 * r_ap * ex, 0.9 * r_ml * ey),
+                ring_mm(base + 0.3 * axis, 0.88 * r_ap * ex, 0.88 * r_ml * ey),
+                ring_mm(upper, r_ap * ex, r_ml * ey)]
     for s in np.linspace(0.0, 1.0, 6)[1:-1]:
         k = np.sqrt(1.0 - s * s)
-        sections.append(_ring_mm(upper + s * (tip - upper), k * r_ap * ex, k * r_ml * ey))
-    return _hull(*sections, tip[None, :])
+        sections.append(ring_mm(upper + s * (tip - upper), k * r_ap * ex, k * r_ml * ey))
+    return hull(*sections, tip[None, :])
 
 
 # --------------------------------------------------------------------------------------------
@@ -453,27 +289,27 @@ def _atlas_mm(lm: Mapping[str, np.ndarray]) -> trimesh.Trimesh:
         z0 = w_ant * z_ant[0] + (1.0 - w_ant) * z_post[0]
         z1 = w_ant * z_ant[1] + (1.0 - w_ant) * z_post[1]
         p = f_c + np.array([f_ax * np.cos(theta), f_ay * np.sin(theta), 0.0])
-        normal = _unit(np.array([np.cos(theta) / f_ax, np.sin(theta) / f_ay, 0.0]))
-        stations.append(_octagon_section_mm(p, normal, -_BAND_INNER_OVERLAP_MM, t, z0, z1))
-    parts = [_sweep(stations, closed=True)]
+        normal = unit(np.array([np.cos(theta) / f_ax, np.sin(theta) / f_ay, 0.0]))
+        stations.append(octagon_section_mm(p, normal, -_BAND_INNER_OVERLAP_MM, t, z0, z1))
+    parts = [sweep(stations, closed=True)]
 
     ex, ez = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         # Superior facets are long ovals converging anteriorly, like the occipital condyles that
         # sit on them; inferior facets are round.  Both tilt to face the midline.
-        yaw = _rot_z(-sgn * 25.0)
-        sup = _ring_mm(lm[f"facet_sup_{side}"], yaw @ np.array([10.0, 0.0, 0.0]),
-                       _rot_about(yaw @ ex, sgn * 15.0) @ (yaw @ np.array([0.0, 5.5, 0.0])), 20)
-        inf = _ring_mm(lm[f"facet_inf_{side}"], np.array([8.0, 0.0, 0.0]),
-                       _rot_about(ex, -sgn * 15.0) @ np.array([0.0, 7.0, 0.0]), 20)
-        parts.append(_hull(sup, inf))
+        yaw = rot_z(np.radians(-sgn * 25.0))
+        sup = ring_mm(lm[f"facet_sup_{side}"], yaw @ np.array([10.0, 0.0, 0.0]),
+                       rotation_about(yaw @ ex, sgn * 15.0) @ (yaw @ np.array([0.0, 5.5, 0.0])), 20)
+        inf = ring_mm(lm[f"facet_inf_{side}"], np.array([8.0, 0.0, 0.0]),
+                       rotation_about(ex, -sgn * 15.0) @ np.array([0.0, 7.0, 0.0]), 20)
+        parts.append(hull(sup, inf))
         lm_c, tp = lm[f"lateral_mass_{side}"], lm[f"tp_{side}"]
         root = np.array([tp[0], lm_c[1] + sgn * 3.0, tp[2]])
-        parts.append(_hull(_ring_mm(root, 6.0 * ex, 5.0 * ez, 16),
-                           _ring_mm(tp, 5.0 * ex, 4.0 * ez, 16)))
-    ring = _union(parts)
+        parts.append(hull(ring_mm(root, 6.0 * ex, 5.0 * ez, 16),
+                           ring_mm(tp, 5.0 * ex, 4.0 * ez, 16)))
+    ring = union(parts)
     z_lo, z_hi = ring.bounds[:, 2]
-    return _difference(ring, _elliptic_cylinder_mm(f_c[:2], f_ax, f_ay, z_lo - 5.0, z_hi + 5.0, 40))
+    return difference(ring, elliptic_cylinder_mm(f_c[:2], f_ax, f_ay, z_lo - 5.0, z_hi + 5.0, 40))
 
 
 # --------------------------------------------------------------------------------------------
@@ -516,10 +352,10 @@ def _skull_mm(lm: Mapping[str, np.ndarray], spine_footprint_mm: np.ndarray | Non
     # The vault ends below at a plane under the porions and inion; the hull down to the foramen
     # magnum rim stands in for the occipital squama and the cranial base.
     z_clip = min(float(lm["porion_left"][2]), float(lm["inion"][2])) - 8.0
-    vault = _ellipsoid_points_mm(centre, np.diag(semi), 32, 16)
+    vault = ellipsoid_points_mm(centre, np.diag(semi), 32, 16)
     vault = vault[vault[:, 2] >= z_clip]
     k = np.sqrt(max(1.0 - ((z_clip - centre[2]) / semi[2]) ** 2, 0.0))
-    clip_ring = _ring_mm(np.array([centre[0], 0.0, z_clip]), np.array([k * semi[0], 0.0, 0.0]),
+    clip_ring = ring_mm(np.array([centre[0], 0.0, z_clip]), np.array([k * semi[0], 0.0, 0.0]),
                          np.array([0.0, k * semi[1], 0.0]), 32)
 
     basion, opisthion = lm["basion"], lm["opisthion"]
@@ -527,38 +363,38 @@ def _skull_mm(lm: Mapping[str, np.ndarray], spine_footprint_mm: np.ndarray | Non
     fm_half_len = 0.5 * float(np.linalg.norm(basion - opisthion))
     # Foramen magnum breadth ~0.86 of its length (about 30 x 35 mm in adults).
     fm_half_w = 0.43 * 2.0 * fm_half_len
-    fm_axis = _unit(basion - opisthion)
-    rim = _ring_mm(fm_c, (fm_half_len + 5.0) * fm_axis, np.array([0.0, fm_half_w + 5.0, 0.0]), 24)
-    neurocranium = _hull(vault, clip_ring, rim)
+    fm_axis = unit(basion - opisthion)
+    rim = ring_mm(fm_c, (fm_half_len + 5.0) * fm_axis, np.array([0.0, fm_half_w + 5.0, 0.0]), 24)
+    neurocranium = hull(vault, clip_ring, rim)
 
     parts = [neurocranium]
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         # Occipital condyles: ovals converging anteriorly, lowest point on the landmark.
         cond = lm[f"condyle_{side}"]
-        yaw = _rot_z(-sgn * 25.0)
-        parts.append(_hull(_ellipsoid_points_mm(cond + np.array([0.0, 0.0, 7.0]),
+        yaw = rot_z(np.radians(-sgn * 25.0))
+        parts.append(hull(ellipsoid_points_mm(cond + np.array([0.0, 0.0, 7.0]),
                                                 (yaw @ np.array([10.0, 0.0, 0.0]),
                                                  yaw @ np.array([0.0, 5.5, 0.0]),
                                                  np.array([0.0, 0.0, 7.0])), 16, 8)))
         # Mastoid processes: cones pointing down to the mastoid landmark.
         mas = lm[f"mastoid_{side}"]
         root = mas + np.array([-3.0, -sgn * 2.0, 18.0])
-        parts.append(_hull(_ellipsoid_points_mm(mas + np.array([0.0, 0.0, 4.0]),
+        parts.append(hull(ellipsoid_points_mm(mas + np.array([0.0, 0.0, 4.0]),
                                                 (np.array([4.5, 0, 0]), np.array([0, 4.0, 0]),
                                                  np.array([0, 0, 4.0])), 12, 6),
-                           _ring_mm(root, np.array([11.0, 0, 0]), np.array([0, 7.0, 0]), 16)))
+                           ring_mm(root, np.array([11.0, 0, 0]), np.array([0, 7.0, 0]), 16)))
     parts += _face_and_mandible_mm(lm, ear)
-    skull = _union(parts)
+    skull = union(parts)
     z_lo = float(skull.bounds[0, 2])
     fm_z0 = min(float(basion[2]), float(opisthion[2])) - 20.0
-    fm_cut = _elliptic_cylinder_mm(fm_c[:2], fm_half_len, fm_half_w, fm_z0,
+    fm_cut = elliptic_cylinder_mm(fm_c[:2], fm_half_len, fm_half_w, fm_z0,
                                    max(float(basion[2]), float(opisthion[2])) + 20.0, 32)
     cutters = [fm_cut]
     if spine_footprint_mm is not None and spine_top_z_mm is not None:
         x0, x1, y0, y1 = spine_footprint_mm
         box = trimesh.creation.box(bounds=[[x0, y0, z_lo - 10.0], [x1, y1, spine_top_z_mm]])
         cutters.append(box)
-    return _difference(skull, *cutters)
+    return difference(skull, *cutters)
 
 
 def _face_and_mandible_mm(lm: Mapping[str, np.ndarray], ear: np.ndarray) -> list[trimesh.Trimesh]:
@@ -574,7 +410,7 @@ def _face_and_mandible_mm(lm: Mapping[str, np.ndarray], ear: np.ndarray) -> list
     h = float(nasion[2] - menton[2])
 
     def ball(centre_mm: np.ndarray, radius_mm: float) -> np.ndarray:
-        return _ellipsoid_points_mm(centre_mm, np.diag([radius_mm] * 3), 10, 5)
+        return ellipsoid_points_mm(centre_mm, np.diag([radius_mm] * 3), 10, 5)
 
     # Midface: orbital margins, zygomatic bodies and the maxilla with its alveolar arch.
     midline = [nasion,
@@ -590,27 +426,27 @@ def _face_and_mandible_mm(lm: Mapping[str, np.ndarray], ear: np.ndarray) -> list
                     nasion + np.array([-45.0, sgn * 0.48 * po_y, -0.55 * h]),  # maxillary molars
                     nasion + np.array([-55.0, sgn * 0.25 * po_y, -0.44 * h]),  # pterygoid plates
                     nasion + np.array([-55.0, sgn * 0.45 * po_y, -0.05 * h])]  # behind the orbit
-    parts = [_hull(np.array(midline + lateral))]
+    parts = [hull(np.array(midline + lateral))]
     for sgn in (1.0, -1.0):
         zygion = np.array([ear[0] + 0.35 * (nasion[0] - ear[0]), sgn * 1.02 * po_y, ear[2] - 5.0])
         root = np.array([ear[0] + 10.0, sgn * 0.93 * po_y, ear[2] - 2.0])
-        parts.append(_hull(ball(zygion, 4.0), ball(root, 4.0)))
+        parts.append(hull(ball(zygion, 4.0), ball(root, 4.0)))
 
     for go, sgn in ((go_l, 1.0), (go_r, -1.0)):
         # Angle of the mandible: a 5 mm ball whose surface passes through gonion.
-        angle = go + 5.0 * _unit(np.array([1.0, 0.0, 1.0]))
+        angle = go + 5.0 * unit(np.array([1.0, 0.0, 1.0]))
         condyle = np.array([ear[0] + 12.0, sgn * 0.8 * po_y, ear[2] - 5.0])
         coronoid = np.array([ear[0] + 35.0, go[1] - sgn * 2.0, ear[2] - 12.0])
-        head = _ellipsoid_points_mm(condyle, np.diag([5.0, 9.0, 4.5]), 12, 6)
+        head = ellipsoid_points_mm(condyle, np.diag([5.0, 9.0, 4.5]), 12, 6)
         ramus_front = go + np.array([26.0, -sgn * 2.0, 12.0])
-        parts.append(_hull(head, ball(coronoid, 3.0), ball(angle, 5.0), ball(ramus_front, 4.0)))
+        parts.append(hull(head, ball(coronoid, 3.0), ball(angle, 5.0), ball(ramus_front, 4.0)))
         mental = menton + np.array([-10.0, sgn * 0.45 * abs(go[1]), 4.0])
         alveolar_post = go + np.array([18.0, -sgn * 3.0, 22.0])
         alveolar_ant = menton + np.array([-2.0, sgn * 0.4 * abs(go[1]), 30.0])
-        parts.append(_hull(ball(angle, 5.0), ball(mental, 5.0), ball(alveolar_post, 4.0),
+        parts.append(hull(ball(angle, 5.0), ball(mental, 5.0), ball(alveolar_post, 4.0),
                            ball(alveolar_ant, 4.0)))
     chin = menton + np.array([0.0, 0.0, 6.0])
-    parts.append(_hull(ball(chin, 6.0), ball(menton + np.array([2.0, 0.0, 28.0]), 4.5),
+    parts.append(hull(ball(chin, 6.0), ball(menton + np.array([2.0, 0.0, 28.0]), 4.5),
                        ball(menton + np.array([-9.0, 0.43 * abs(go_l[1]), 4.0]), 5.0),
                        ball(menton + np.array([-9.0, -0.43 * abs(go_r[1]), 4.0]), 5.0)))
     return parts
@@ -669,7 +505,7 @@ def build_bone_meshes(segments: dict) -> dict[str, trimesh.Trimesh]:
             meshes_mm[name] = mesh
     out: dict[str, trimesh.Trimesh] = {}
     for name, mesh in meshes_mm.items():
-        mesh = _tidy_mm(mesh)
+        mesh = tidy_mm(mesh)
         mesh.apply_scale(M_PER_MM)
         _check_closed_volume(name, mesh)
         out[name] = mesh
