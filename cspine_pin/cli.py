@@ -19,8 +19,8 @@ from .study.batch import ONE_THREAD_ENV
 from .study.benchmark import BENCH_REFERENCE_FRAMES, benchmark, one_thread
 from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
+from .names import SUMMARY_COLUMNS
 
-SUMMARY_COLUMNS = ("level", "compression_N", "ap_shear_N", "ml_shear_N", "solved_fraction")
 class UsageError(CspinePinError):
     """A command line that argparse cannot parse."""
 

@@ -11,6 +11,7 @@ import yourdfpy
 
 from cspine_pin import DOFS, LEVELS, InvalidInputError, NeckModel
 from cspine_pin.model.neck import urdf_text
+from cspine_pin import names
 from cspine_pin.model.range_of_motion import joint_limits_deg
 from cspine_pin.resources import anatomy, xacro_path
 from cspine_pin.model.scaling import scale_table
@@ -175,3 +176,12 @@ def test_explicit_scale_factors_move_joints_and_meshes():
 
 def test_repr_says_what_it_holds(neck):
     assert "50th-percentile male" in repr(neck) and "nq=48" in repr(neck)
+
+
+def test_the_names_are_those_of_the_data_files():
+    """cspine_pin.names holds the helmets and segments in the order of the data files that describe them."""
+    assert tuple(anatomy("helmets.yaml")["helmets"]) == names.HELMETS
+    assert tuple(anatomy("segments.yaml")["segments"]) == names.SEGMENTS
+    assert names.DOFS == names.TRANSLATIONS + names.ROTATIONS and len(names.LEVELS) == 8
+    with pytest.raises(InvalidInputError, match="helmet"):
+        NeckModel.build(helmet="hNVG2")

@@ -29,13 +29,13 @@ import yaml
 
 from .activation import ActivationModel, activation_model, cutoff_from_delay_hz
 from ..exceptions import InvalidInputError
+from ..names import SIDES
 from ..model.kinematics import validate_rate
 from ..resources import anatomy
 
 RAW_UNITS: tuple[str, ...] = ("V", "mV", "uV", "counts")
 NORMALISED_UNITS: tuple[str, ...] = ("fraction_mve", "percent_mve")
 EMG_UNITS: tuple[str, ...] = RAW_UNITS + NORMALISED_UNITS
-SIDES: tuple[str, ...] = ("left", "right")
 UNDRIVEN_RULES: tuple[str, ...] = ("passive", "constant", "group_mean")
 
 

@@ -17,12 +17,10 @@ import pinocchio as pin
 import xacro
 
 from ..exceptions import InvalidInputError, ModelBuildError
-from .range_of_motion import LEVELS, ROTATIONS
+from ..names import DOFS, HELMETS, LEVELS, ROTATIONS, SEGMENTS
 from ..resources import anatomy, meshes_dir, xacro_path
-from .scaling import SEGMENTS, format_factors, segment_scale_factors, validate_percentile, validate_sex
+from .scaling import format_factors, segment_scale_factors, validate_percentile, validate_sex
 
-TRANSLATIONS: tuple[str, ...] = ("ap_shear", "ml_shear", "compression")
-DOFS: tuple[str, ...] = TRANSLATIONS + ROTATIONS
 #: Superior link of each level.
 LEVEL_CHILD: dict[str, str] = {"C0-C1": "skull", "C1-C2": "C1", "C2-C3": "C2", "C3-C4": "C3",
                                "C4-C5": "C4", "C5-C6": "C5", "C6-C7": "C6", "C7-T1": "C7"}
@@ -32,14 +30,9 @@ LEVEL_PARENT: dict[str, str] = {"C0-C1": "C1", "C1-C2": "C2", "C2-C3": "C3", "C3
 GRAVITY_M_S2 = 9.81
 
 
-def helmet_names() -> tuple[str, ...]:
-    return tuple(anatomy("helmets.yaml")["helmets"])
-
-
 def validate_helmet(helmet: str) -> str:
-    names = helmet_names()
-    if helmet not in names:
-        raise InvalidInputError("helmet", f"unknown helmet {helmet!r}; known: {', '.join(names)}")
+    if helmet not in HELMETS:
+        raise InvalidInputError("helmet", f"unknown helmet {helmet!r}; known: {', '.join(HELMETS)}")
     return helmet
 
 

@@ -9,10 +9,8 @@ symmetrically.
 
 from __future__ import annotations
 
+from ..names import LEVELS, ROTATIONS
 from ..resources import anatomy
-
-LEVELS: tuple[str, ...] = ("C0-C1", "C1-C2", "C2-C3", "C3-C4", "C4-C5", "C5-C6", "C6-C7", "C7-T1")
-ROTATIONS: tuple[str, ...] = ("flexion", "lateral_bending", "axial_rotation")
 
 
 def joint_limits_deg() -> dict[str, dict[str, float]]:

@@ -21,9 +21,9 @@ from scipy.optimize import least_squares
 from scipy.stats import norm
 
 from ..exceptions import InvalidInputError
+from ..names import SEGMENTS
 from ..resources import anatomy
 
-SEGMENTS: tuple[str, ...] = ("T1", "C7", "C6", "C5", "C4", "C3", "C2", "C1", "skull")
 SEXES: tuple[str, ...] = ("male", "female")
 
 

@@ -78,7 +78,8 @@ from ..exceptions import ConvergenceError, InvalidInputError
 from ..files import write_atomically
 from ..io.readers import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
 from ..model.kinematics import partition, posture_from_angles, rot_z, rotation_from_angles
-from ..model.neck import NeckModel, helmet_names
+from ..model.neck import NeckModel
+from ..names import HELMETS
 from ..solve.optimization import Workspace, static_optimization
 from ..pipeline import FrameProblem, NeckEvaluator
 from ..model.range_of_motion import ROTATIONS
@@ -97,7 +98,6 @@ POSTURES: dict[str, tuple[float, float, float]] = {
     "rot45flex45": (45.0, 0.0, 45.0),
 }
 #: The helmet conditions of §4.2.1 and Table 5.1 (models/anatomy/helmets.yaml).
-HELMETS: tuple[str, ...] = helmet_names()
 #: Sampling rates of §4.2.1: motion capture, and the EMG and load cell.
 RATE_HZ = 50.0
 EMG_RATE_HZ = 1500.0

@@ -25,6 +25,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from ...model.kinematics import rot_y, rot_z
+from ...names import SEGMENTS
 from .shapes import (difference, ellipsoid_points_mm, elliptic_cylinder_mm, facet_disc_mm, hull,
                      octagon_section_mm, ring_mm, rotation_about, strut_mm, sweep, tidy_mm,
                      tip_ellipsoid_points_mm, union, unit)
@@ -34,7 +35,6 @@ __all__ = ["build_bone_meshes", "surface_deviation_m", "segment_pose_in_frame",
 
 M_PER_MM = 1e-3
 TYPICAL_VERTEBRAE = ("T1", "C7", "C6", "C5", "C4", "C3")
-SEGMENTS = ("T1", "C7", "C6", "C5", "C4", "C3", "C2", "C1", "skull")
 
 # Tessellation: multiples of 4, as shapes.RING_POINTS, so that rings have vertices at the
 # landmarks that bound them.
