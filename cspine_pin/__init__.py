@@ -14,12 +14,12 @@ An implementation on Pinocchio of the EMG-driven whole-cervical-spine model of t
 * :class:`SyntheticSubject` - the thesis's protocol on a synthetic subject; :func:`run_demo`.
 """
 
-from .emg.activation import ACTIVATION_MODELS, activation_model, critically_damped_lowpass
+from .emg import ACTIVATION_MODELS, activation_model, critically_damped_lowpass
 from .anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
 from .study.batch import read_manifest, run_batch
 from .study.demo import run_demo
 from .model.dynamics import InverseDynamics, NetJointLoads, inverse_dynamics
-from .emg.processing import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci_falconer_winter, cci_rudolph,
+from .emg import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci_falconer_winter, cci_rudolph,
                   map_to_muscles, process_emg)
 from .exceptions import (ConvergenceError, CspinePinError, InvalidInputError, ModelBuildError,
                          OutOfRangeOfMotionError)

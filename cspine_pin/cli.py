@@ -127,7 +127,7 @@ def read_run_trial(args: argparse.Namespace):
 
 
 def _undriven(args: argparse.Namespace) -> tuple[str | None, float | None]:
-    from .emg.processing import validate_undriven
+    from .emg import validate_undriven
 
     rule, value = args.undriven, args.undriven_value
     if value is not None:
@@ -241,7 +241,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _run_parser(sub) -> None:
-    from .emg.processing import UNDRIVEN_RULES
+    from .emg import UNDRIVEN_RULES
     from .solve.optimization import SOLVERS
 
     p = sub.add_parser("run", help="compression and shear at every level for one trial",
@@ -321,7 +321,7 @@ def _batch(args: argparse.Namespace) -> int:
 
 
 def _batch_parser(sub) -> None:
-    from .emg.processing import UNDRIVEN_RULES
+    from .emg import UNDRIVEN_RULES
     from .solve.optimization import SOLVERS
 
     p = sub.add_parser("batch", help="every trial of a manifest, in parallel on Dask",

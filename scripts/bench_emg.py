@@ -22,7 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from cspine_pin.emg.processing import EmgMap, EmgRecording, map_to_muscles, mve_peaks, process_emg  # noqa: E402
+from cspine_pin.emg import EmgMap, EmgRecording, map_to_muscles, mve_peaks, process_emg  # noqa: E402
 
 TARGET_MS = 50.0
 EMG_RATE_HZ, FRAME_RATE_HZ = 1500.0, 50.0

@@ -12,7 +12,7 @@ from scipy.signal import freqz
 
 from cspine_pin import InvalidInputError
 from cspine_pin.emg import activation as A
-from cspine_pin.emg import processing as E
+from cspine_pin import emg as E
 from cspine_pin.resources import anatomy
 
 FS = 1500.0

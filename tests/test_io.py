@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from cspine_pin import InvalidInputError
 from cspine_pin.io import readers as io
-from cspine_pin.emg.processing import EmgRecording
+from cspine_pin.emg import EmgRecording
 from cspine_pin.io.trial import MARKERS, Subject, Trial, markers_from_rotations
 
 CHANNELS = io.thesis_emg_channels()

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from cspine_pin import InvalidInputError, rotation_from_angles
 from cspine_pin.io import trial as T
-from cspine_pin.emg.processing import EmgMap, EmgRecording
+from cspine_pin.emg import EmgMap, EmgRecording
 
 CHANNELS = EmgMap.default().channels
 MUSCLES = ["levator_scapulae", "anterior_scalene", "middle_scalene", "posterior_scalene", "longissimus_cervicis",

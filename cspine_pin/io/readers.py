@@ -24,7 +24,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..files import write_atomically
-from ..emg.processing import EMG_UNITS, EmgMap, EmgRecording
+from ..emg import EMG_UNITS, EmgMap, EmgRecording
 from ..exceptions import InvalidInputError
 from ..model.kinematics import validate_rate
 from .trial import (ANGLE_NAMES, HEAD_MARKERS, MARKERS, THORAX_MARKERS, Subject, Trial, markers_from_rotations,
@@ -429,7 +429,7 @@ def trial_from_c3d(source: str | Path | C3dData, *, marker_labels: Mapping[str, 
         emg_channels: analog labels to read as EMG channels, in order (default: the channels of
             the default map; ``()`` for no EMG).  Other analog channels are ignored.
         emg_units: the EMG's units; default: ANALOG:UNITS of the file, which must then be one of
-            :data:`cspine_pin.emg.processing.EMG_UNITS`.
+            :data:`cspine_pin.emg.EMG_UNITS`.
         exclude_channels: EMG channels to drop (they need not be in the file).
         mve: the subject's MVE recordings (see :func:`emg_from_c3d`).
         trial_fields: other :class:`Trial` fields (helmet, subject, external_*, name) and
@@ -515,7 +515,7 @@ __all__ = ["C3dData", "THESIS_ANGLES_COLUMNS", "THESIS_ANGLES_RATE_HZ", "THESIS_
 
 
 #: ``emg_units`` of :func:`read_trial_files` (``cspine run --emg-units``, a manifest's column) →
-#: :data:`cspine_pin.emg.processing.EMG_UNITS` (raw EMG is normalised by the MVE files).
+#: :data:`cspine_pin.emg.EMG_UNITS` (raw EMG is normalised by the MVE files).
 EMG_UNIT_OPTIONS = {"percent": "percent_mve", "fraction": "fraction_mve", "raw": "mV"}
 
 

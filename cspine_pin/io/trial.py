@@ -11,7 +11,7 @@ flexion, bending to the left and rotation to the left positive (the decompositio
 * the markers of §4.2.1, from which both orientations are built (:func:`thorax_rotation_from_markers`,
   :func:`head_rotation_from_markers`).
 
-EMG has its own rate and clock (:class:`~cspine_pin.emg.processing.EmgRecording`); the MVE trials that
+EMG has its own rate and clock (:class:`~cspine_pin.emg.EmgRecording`); the MVE trials that
 normalise it travel with the trial.  The helmet, an optional external load on the head and the
 subject (percentile, sex) complete it.
 """
@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from ..emg.activation import ActivationModel
 from ..model.dynamics import FRAMES
-from ..emg.processing import ChannelActivation, EmgMap, EmgRecording, MuscleActivation, map_to_muscles, process_emg
+from ..emg import ChannelActivation, EmgMap, EmgRecording, MuscleActivation, map_to_muscles, process_emg
 from ..exceptions import InvalidInputError
 from ..model.kinematics import head_thorax_angles, rotation_from_angles, validate_rate
 from ..model.neck import validate_helmet
@@ -416,7 +416,7 @@ class Trial:
     def channel_activation(self, model: str | ActivationModel = "winter", *,
                            cutoff_hz: float | Mapping[str, float] | None = None, emg_map: EmgMap | None = None,
                            exclude_channels: Iterable[str] = ()) -> ChannelActivation:
-        """The §3.2.3 pipeline on this trial's EMG and MVE trials (see :func:`cspine_pin.emg.processing.process_emg`)."""
+        """The §3.2.3 pipeline on this trial's EMG and MVE trials (see :func:`cspine_pin.emg.process_emg`)."""
         if self.emg is None:
             raise InvalidInputError("emg", f"trial {self.name or ''} has no EMG")
         mve = None if self.emg.is_normalised else (self.mve or None)
@@ -428,7 +428,7 @@ class Trial:
                           undriven_value: float | None = None, groups: Mapping[str, str] | None = None,
                           cutoff_hz: float | Mapping[str, float] | None = None,
                           exclude_channels: Iterable[str] = ()) -> MuscleActivation:
-        """Per (muscle, side) activation on the frames (:func:`cspine_pin.emg.processing.map_to_muscles`)."""
+        """Per (muscle, side) activation on the frames (:func:`cspine_pin.emg.map_to_muscles`)."""
         ca = self.channel_activation(model, cutoff_hz=cutoff_hz, emg_map=emg_map, exclude_channels=exclude_channels)
         return map_to_muscles(ca, muscles, emg_map=emg_map, undriven=undriven, undriven_value=undriven_value,
                               groups=groups)

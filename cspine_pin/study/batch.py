@@ -174,7 +174,7 @@ def _number(text: str, field: str) -> float:
 def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> TrialSpec:
     """A TrialSpec from a row of stripped cells ('' = not given); InvalidInputError names line and column."""
     from ..io.readers import EMG_UNIT_OPTIONS
-    from ..emg.processing import UNDRIVEN_RULES, validate_undriven
+    from ..emg import UNDRIVEN_RULES, validate_undriven
     from ..model.kinematics import validate_rate
     from ..model.neck import validate_helmet
     from ..solve.optimization import SOLVERS
@@ -723,7 +723,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     Returns a :class:`BatchResult`.  Raises InvalidInputError for a bad manifest or argument,
     before anything runs; a trial's own failure is recorded and the others go on.
     """
-    from ..emg.processing import validate_undriven
+    from ..emg import validate_undriven
     from ..solve.optimization import SOLVERS
 
     started = time.perf_counter()

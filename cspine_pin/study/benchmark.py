@@ -32,7 +32,7 @@ def bench_trial(n_frames: int, rate_hz: float = 50.0):
     inside the ranges of motion); each channel's activation 2-18 % MVE, the extensors (CES, SPL,
     UT, LS) rising with flexion and the flexors (SCM) with extension, at 1500 Hz.
     """
-    from ..emg.processing import EmgRecording
+    from ..emg import EmgRecording
     from ..io.readers import THESIS_EMG_RATE_HZ, thesis_emg_channels
     from ..io.trial import Trial
 

@@ -32,9 +32,9 @@ says so in :attr:`SyntheticTrial.solution_status`.  Each channel's true activati
 F_max-weighted mean of the element activations of the muscles it drives on its side (§4.2.2).
 
 **Scale.**  Activation 1 of a channel is the peak of its envelope over the MVE trials, processed as
-§3.2.3 processes them (:func:`cspine_pin.emg.processing.mve_peaks`): the MVE trials are generated first, their
+§3.2.3 processes them (:func:`cspine_pin.emg.mve_peaks`): the MVE trials are generated first, their
 envelope peaks measured, and the posture and MVC trials' EMG amplitude per unit activation set from
-them.  Normalising a trial by its MVE trials (:func:`cspine_pin.emg.processing.process_emg`) therefore returns
+them.  Normalising a trial by its MVE trials (:func:`cspine_pin.emg.process_emg`) therefore returns
 the true activation (to the envelope's noise), and the MVE plateaus themselves sit a little below 1
 (their envelopes' random peaks are 1).  With the default floors the neutral-posture channels of a
 50th-percentile male sit at 1-3 % MVE, the range surface recordings of this population show.
@@ -73,7 +73,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.signal import butter, sosfilt
 
-from ..emg.processing import ChannelActivation, EmgMap, EmgRecording, mve_peaks, resample_to_frames
+from ..emg import ChannelActivation, EmgMap, EmgRecording, mve_peaks, resample_to_frames
 from ..exceptions import ConvergenceError, InvalidInputError
 from ..files import write_atomically
 from ..io.readers import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d

@@ -1,0 +1,207 @@
+"""EMG as recorded, and as activation per channel: :class:`EmgRecording`, :class:`ChannelActivation`.
+
+A recording holds raw or normalised samples of named channels at one rate (``units``: raw volts,
+millivolts, microvolts or ADC counts, or already normalised to MVE); a channel activation is the
+result of §3.2.3's pipeline (:mod:`cspine_pin.emg.processing`) on the kinematic frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from ..exceptions import InvalidInputError
+from ..model.kinematics import validate_rate
+
+RAW_UNITS: tuple[str, ...] = ("V", "mV", "uV", "counts")
+NORMALISED_UNITS: tuple[str, ...] = ("fraction_mve", "percent_mve")
+EMG_UNITS: tuple[str, ...] = RAW_UNITS + NORMALISED_UNITS
+
+
+def _channel_field(recording_name: str, channel: str) -> str:
+    return f"{recording_name}[{channel}]" if recording_name else channel
+
+
+def validate_emg_samples(samples: np.ndarray, channels: Sequence[str], rate_hz: float, name: str = "") -> np.ndarray:
+    """(M, C) float samples, one named channel per column, or InvalidInputError naming the channel.
+
+    A channel with a NaN or Inf sample, an all-NaN channel or a flat one (every sample equal: a
+    disconnected electrode) is an error; an unusable channel can be dropped explicitly with
+    ``exclude_channels``.
+    """
+    x = np.asarray(samples, dtype=float)
+    where = f" in {name}" if name else ""
+    if x.ndim != 2:
+        raise InvalidInputError(name or "emg", f"samples must have shape (samples, channels), got {x.shape}")
+    if x.shape[1] != len(channels):
+        raise InvalidInputError(name or "emg_channels", f"{x.shape[1]} columns of samples but {len(channels)} "
+                                                        f"channel names ({', '.join(channels)})")
+    if len(x) < 2:
+        raise InvalidInputError(name or "emg", f"needs at least 2 samples, got {len(x)}")
+    for ch in channels:
+        if not isinstance(ch, str) or not ch:
+            raise InvalidInputError(name or "emg_channels", f"channel names must be non-empty strings, got {ch!r}")
+    dup = sorted({c for c in channels if list(channels).count(c) > 1})
+    if dup:
+        raise InvalidInputError(name or "emg_channels", f"duplicate channel names {', '.join(dup)}")
+    finite = np.isfinite(x)
+    if not finite.all():
+        col = int(np.flatnonzero(~finite.all(axis=0))[0])
+        ch = channels[col]
+        if np.isnan(x[:, col]).all():
+            raise InvalidInputError(_channel_field(name, ch), f"channel {ch}{where} is unusable: every sample is NaN; "
+                                                              f"drop it explicitly with exclude_channels=[{ch!r}]")
+        k = int(np.flatnonzero(~finite[:, col])[0])
+        raise InvalidInputError(_channel_field(name, ch), f"channel {ch}{where}: non-finite sample {x[k, col]} at "
+                                                          f"sample {k} (t = {k / rate_hz:.4f} s)")
+    flat = np.ptp(x, axis=0) == 0
+    if flat.any():
+        ch = channels[int(np.argmax(flat))]
+        raise InvalidInputError(_channel_field(name, ch), f"channel {ch}{where} is unusable: flat at "
+                                                          f"{x[0, int(np.argmax(flat))]:g} (a disconnected electrode?); "
+                                                          f"drop it explicitly with exclude_channels=[{ch!r}]")
+    return x
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class EmgRecording:
+    """EMG channels sampled at their own rate.
+
+    Attributes:
+        samples: (M, C) samples, one column per channel, in ``units``.
+        channels: channel names, e.g. ``("R_LS", "L_LS", ...)``.
+        rate_hz: sampling rate (1500 Hz in §4.2.1).
+        start_s: time of the first sample on the trial's clock.
+        units: raw (``"V"``, ``"mV"``, ``"uV"``, ``"counts"``) or already normalised to the MVE
+            (``"fraction_mve"``, ``"percent_mve"``).
+        excluded: channels dropped on purpose (``exclude_channels``); the map treats their muscles
+            as undriven.
+        name: where it came from (a file), for messages.
+    """
+
+    samples: np.ndarray
+    channels: tuple[str, ...]
+    rate_hz: float
+    start_s: float = 0.0
+    units: str = "mV"
+    excluded: tuple[str, ...] = ()
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        rate = validate_rate(self.rate_hz, "emg_rate")
+        channels = tuple(self.channels)
+        if self.units not in EMG_UNITS:
+            raise InvalidInputError("emg_units", f"unknown EMG units {self.units!r}; known: {', '.join(EMG_UNITS)}")
+        if not np.isfinite(self.start_s):
+            raise InvalidInputError("start_s", f"must be finite, got {self.start_s!r}")
+        x = validate_emg_samples(self.samples, channels, rate, self.name)
+        overlap = set(channels) & set(self.excluded)
+        if overlap:
+            raise InvalidInputError("exclude_channels", f"{', '.join(sorted(overlap))} both recorded and excluded")
+        x = x.copy()
+        x.flags.writeable = False
+        object.__setattr__(self, "samples", x)
+        object.__setattr__(self, "channels", channels)
+        object.__setattr__(self, "rate_hz", rate)
+        object.__setattr__(self, "start_s", float(self.start_s))
+        object.__setattr__(self, "excluded", tuple(self.excluded))
+
+    @classmethod
+    def from_array(cls, samples: np.ndarray, channels: Sequence[str], rate_hz: float, *, start_s: float = 0.0,
+                   units: str = "mV", exclude_channels: Iterable[str] = (), name: str = "") -> "EmgRecording":
+        """Build a recording, first dropping ``exclude_channels`` (which must be among ``channels``)."""
+        x = np.asarray(samples, dtype=float)
+        channels = list(channels)
+        drop = list(exclude_channels)
+        if x.ndim == 2 and x.shape[1] != len(channels):
+            raise InvalidInputError(name or "emg_channels", f"{x.shape[1]} columns of samples but {len(channels)} "
+                                                            f"channel names ({', '.join(channels)})")
+        unknown = [c for c in drop if c not in channels]
+        if unknown:
+            raise InvalidInputError("exclude_channels", f"{', '.join(unknown)} not among the channels "
+                                                        f"{', '.join(channels)}")
+        keep = [i for i, c in enumerate(channels) if c not in drop]
+        if x.ndim == 2:
+            x = x[:, keep]
+        return cls(x, tuple(channels[i] for i in keep), rate_hz, start_s, units, tuple(drop), name)
+
+    def without(self, channels: Iterable[str]) -> "EmgRecording":
+        """The same recording with ``channels`` dropped (added to ``excluded``)."""
+        drop = list(channels)
+        if not drop:
+            return self
+        r = EmgRecording.from_array(self.samples, self.channels, self.rate_hz, start_s=self.start_s,
+                                    units=self.units, exclude_channels=drop, name=self.name)
+        return dataclasses.replace(r, excluded=self.excluded + r.excluded)
+
+    @property
+    def n_samples(self) -> int:
+        return self.samples.shape[0]
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.start_s + np.arange(self.n_samples) / self.rate_hz
+
+    @property
+    def end_s(self) -> float:
+        """Time of the last sample."""
+        return self.start_s + (self.n_samples - 1) / self.rate_hz
+
+    @property
+    def is_normalised(self) -> bool:
+        return self.units in NORMALISED_UNITS
+
+    def __getitem__(self, channel: str) -> np.ndarray:
+        if channel not in self.channels:
+            raise InvalidInputError("channel", f"no channel {channel!r}; channels: {', '.join(self.channels)}")
+        return self.samples[:, self.channels.index(channel)]
+
+    def __repr__(self) -> str:
+        excl = f", excluded {', '.join(self.excluded)}" if self.excluded else ""
+        src = f"{self.name!r}: " if self.name else ""
+        return (f"EmgRecording({src}{len(self.channels)} channels ({', '.join(self.channels)}) at {self.rate_hz:g} Hz, "
+                f"{self.n_samples} samples ({self.n_samples / self.rate_hz:.2f} s from {self.start_s:g} s), "
+                f"{self.units}{excl})")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class ChannelActivation:
+    """Activation per EMG channel on the kinematic frames, as a fraction of MVE.
+
+    Attributes:
+        time_s: (N,) kinematic frame times.
+        channels: channel names, one per column.
+        activation: (N, C) activation, fraction of MVE (may exceed 1 when a trial beats its MVE).
+        model: the activation model that produced it.
+        excluded: channels dropped on purpose.
+    """
+
+    time_s: np.ndarray
+    channels: tuple[str, ...]
+    activation: np.ndarray
+    model: str = "winter"
+    excluded: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        t, a = np.asarray(self.time_s, dtype=float), np.asarray(self.activation, dtype=float)
+        channels = tuple(self.channels)
+        if t.ndim != 1 or a.shape != (len(t), len(channels)):
+            raise InvalidInputError("activation", f"need shape (frames {len(t)}, channels {len(channels)}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            col = int(np.flatnonzero(~np.all(np.isfinite(a), axis=0))[0])
+            raise InvalidInputError(channels[col], f"non-finite activation for channel {channels[col]}")
+        object.__setattr__(self, "time_s", t)
+        object.__setattr__(self, "activation", a)
+        object.__setattr__(self, "channels", channels)
+
+    def __getitem__(self, channel: str) -> np.ndarray:
+        if channel not in self.channels:
+            raise InvalidInputError("channel", f"no channel {channel!r}; channels: {', '.join(self.channels)}")
+        return self.activation[:, self.channels.index(channel)]
+
+    def __repr__(self) -> str:
+        excl = f", excluded {', '.join(self.excluded)}" if self.excluded else ""
+        return (f"ChannelActivation({len(self.channels)} channels on {len(self.time_s)} frames, model {self.model!r}, "
+                f"peak {self.activation.max():.3f} of MVE{excl})")
