@@ -23,7 +23,7 @@ from .emg import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci
                   map_to_muscles, process_emg)
 from .exceptions import (ConvergenceError, CspinePinError, InvalidInputError, ModelBuildError,
                          OutOfRangeOfMotionError)
-from .io.readers import (C3dData, read_angles_csv, read_c3d, read_emg_csv, read_trial_csv, trial_from_c3d, write_c3d,
+from .io import (C3dData, read_angles_csv, read_c3d, read_emg_csv, read_trial_csv, trial_from_c3d, write_c3d,
                  write_trial_c3d)
 from .model.kinematics import (head_thorax_angles, posture_from_angles, posture_from_rotations, rates,
                          rotation_from_angles)

@@ -109,8 +109,8 @@ def _info(args: argparse.Namespace) -> int:
 
 # --- cspine run ------------------------------------------------------------------------------------
 def read_run_trial(args: argparse.Namespace):
-    """The trial of ``cspine run`` (:func:`cspine_pin.io.readers.read_trial_files`); errors name the options."""
-    from .io.readers import read_trial_files
+    """The trial of ``cspine run`` (:func:`cspine_pin.io.read_trial_files`); errors name the options."""
+    from .io import read_trial_files
 
     options = dict(c3d=args.c3d, neutral=args.neutral, angles=args.angles, emg=args.emg, mve=args.mve,
                    angles_rate=args.angles_rate, angles_columns=args.angles_columns, emg_rate=args.emg_rate,

@@ -30,7 +30,7 @@ os.environ.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM
 
 from cspine_pin.study.batch import local_client, run_batch, warm_up  # noqa: E402
 from cspine_pin.study.benchmark import BENCH_UNDRIVEN, bench_trial  # noqa: E402
-from cspine_pin.io.readers import write_trial_c3d  # noqa: E402
+from cspine_pin.io import write_trial_c3d  # noqa: E402
 
 RATE_HZ = 50.0
 

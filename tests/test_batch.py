@@ -30,7 +30,7 @@ from cspine_pin.study.batch import LOCK_FILE, MANIFEST_COLUMNS, SUMMARY_COLUMNS,
 from cspine_pin.study.batch import ONE_THREAD_ENV
 from cspine_pin.study.benchmark import bench_trial
 from cspine_pin.cli import main
-from cspine_pin.io.readers import read_trial_csv, trial_from_c3d, write_trial_c3d
+from cspine_pin.io import read_trial_csv, trial_from_c3d, write_trial_c3d
 from cspine_pin.pipeline import run_trial
 from cspine_pin.io.trial import Subject
 

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 from cspine_pin import LEVELS
 from cspine_pin.study.benchmark import bench_trial
 from cspine_pin.cli import build_parser, main
-from cspine_pin.io.readers import C3dData, thesis_emg_channels, write_c3d, write_trial_c3d
+from cspine_pin.io import C3dData, thesis_emg_channels, write_c3d, write_trial_c3d
 from cspine_pin.pipeline import TrialResult, run_trial
 from cspine_pin.io.trial import MARKERS, markers_from_rotations
 

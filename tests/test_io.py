@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cspine_pin import InvalidInputError
-from cspine_pin.io import readers as io
+from cspine_pin import io
 from cspine_pin.emg import EmgRecording
 from cspine_pin.io.trial import MARKERS, Subject, Trial, markers_from_rotations
 

@@ -16,7 +16,7 @@ from cspine_pin import EmgRecording, Trial
 
 from cspine_pin.solve import optimization as opt
 from cspine_pin.model.dynamics import InverseDynamics
-from cspine_pin.io.readers import thesis_emg_channels, trial_from_c3d, write_trial_c3d
+from cspine_pin.io import thesis_emg_channels, trial_from_c3d, write_trial_c3d
 from cspine_pin.model.kinematics import posture_from_angles, rates
 from cspine_pin.model.neck import GRAVITY_M_S2
 from cspine_pin.pipeline import COMPONENTS, NeckEvaluator, TrialResult, run_trial

@@ -14,7 +14,7 @@ from scipy.signal import welch
 
 from cspine_pin import InvalidInputError
 from cspine_pin.emg import mve_peaks, process_emg
-from cspine_pin.io.readers import thesis_emg_channels
+from cspine_pin.io import thesis_emg_channels
 from cspine_pin.model.kinematics import posture_from_angles
 from cspine_pin.pipeline import run_trial
 from cspine_pin.study.synthetic import (EMG_BAND_HZ, HELMETS, MANIFEST_COLUMNS, MVC_MANIFEST_COLUMNS, POSTURES,

@@ -173,7 +173,7 @@ def _number(text: str, field: str) -> float:
 
 def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> TrialSpec:
     """A TrialSpec from a row of stripped cells ('' = not given); InvalidInputError names line and column."""
-    from ..io.readers import EMG_UNIT_OPTIONS
+    from ..io import EMG_UNIT_OPTIONS
     from ..emg import UNDRIVEN_RULES, validate_undriven
     from ..model.kinematics import validate_rate
     from ..model.neck import validate_helmet
@@ -419,7 +419,7 @@ def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
 
     Named by the trial id.  InvalidInputErrors about options name the manifest's columns.
     """
-    from ..io.readers import read_trial_files
+    from ..io import read_trial_files
 
     # errors name the keyword, which is the manifest's column
     trial = read_trial_files(

@@ -33,7 +33,7 @@ def bench_trial(n_frames: int, rate_hz: float = 50.0):
     UT, LS) rising with flexion and the flexors (SCM) with extension, at 1500 Hz.
     """
     from ..emg import EmgRecording
-    from ..io.readers import THESIS_EMG_RATE_HZ, thesis_emg_channels
+    from ..io import THESIS_EMG_RATE_HZ, thesis_emg_channels
     from ..io.trial import Trial
 
     t = np.arange(n_frames) / rate_hz

@@ -8,7 +8,7 @@ for one participant, in the files a user would bring:
   trial rests in neutral, moves to the target by a minimum-jerk profile, holds it (15 s in the
   thesis), moves back and rests.  Motion capture at 50 Hz: the §4.2.1 markers
   (:func:`cspine_pin.io.trial.markers_from_rotations`) with Gaussian noise (0.5 mm SD);
-* **raw EMG** at 1,500 Hz on the 10 channels of §4.2.1 (:func:`cspine_pin.io.readers.thesis_emg_channels`):
+* **raw EMG** at 1,500 Hz on the 10 channels of §4.2.1 (:func:`cspine_pin.io.thesis_emg_channels`):
   band-limited Gaussian noise (20-450 Hz Butterworth) whose amplitude follows each channel's true
   activation, leading it by the electrode's electromechanical delay (Table 3.5), with a per-channel
   gain, a small electrode offset, baseline noise and optional cross-talk from adjacent sites;
@@ -52,8 +52,8 @@ bitwise the same whichever other trials are generated, and in whatever order.
 
 Files (:func:`write`): C3D (markers in mm, EMG and the load cell as analog channels) or CSV
 (angles, EMG, load cell; header ``time_s`` + named columns), read back by the same readers as a
-user's files (:func:`load_trial`: :func:`cspine_pin.io.readers.trial_from_c3d`,
-:func:`cspine_pin.io.readers.read_trial_csv`), and a ``manifest.csv`` (``mvc_manifest.csv`` for MVC trials)
+user's files (:func:`load_trial`: :func:`cspine_pin.io.trial_from_c3d`,
+:func:`cspine_pin.io.read_trial_csv`), and a ``manifest.csv`` (``mvc_manifest.csv`` for MVC trials)
 for batch runs.
 """
 
@@ -76,7 +76,7 @@ from scipy.signal import butter, sosfilt
 from ..emg import ChannelActivation, EmgMap, EmgRecording, mve_peaks, resample_to_frames
 from ..exceptions import ConvergenceError, InvalidInputError
 from ..files import write_atomically
-from ..io.readers import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
+from ..io import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
 from ..model.kinematics import partition, posture_from_angles, rot_z, rotation_from_angles
 from ..model.neck import NeckModel
 from ..names import HELMETS
@@ -1075,8 +1075,8 @@ def read_manifest(path: str | Path) -> list[ManifestRecord]:
 def load_trial(record: ManifestRecord) -> Trial:
     """Read a written trial back through the readers a user's files go through.
 
-    C3D: :func:`cspine_pin.io.readers.trial_from_c3d` with the MVE files by
-    :func:`cspine_pin.io.readers.emg_from_c3d`; CSV: :func:`cspine_pin.io.readers.read_trial_csv`.  An MVC trial
+    C3D: :func:`cspine_pin.io.trial_from_c3d` with the MVE files by
+    :func:`cspine_pin.io.emg_from_c3d`; CSV: :func:`cspine_pin.io.read_trial_csv`.  An MVC trial
     also gets its load-cell force (:func:`read_load_cell`) at the frames.
     """
     subject = Subject(record.percentile, record.sex)

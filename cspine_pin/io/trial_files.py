@@ -1,0 +1,105 @@
+"""A trial from its files, named by keyword (what ``cspine run`` and a manifest's row give).
+
+:func:`read_trial_files` takes either a C3D file or an angle CSV with an EMG CSV, the MVE trials
+(C3D or CSV) and the layout options of the CSV readers, and returns one :class:`Trial`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from ..emg import EmgRecording
+from ..exceptions import InvalidInputError
+from .c3d import emg_from_c3d, markers_from_c3d, read_c3d, trial_from_c3d
+from .tables import read_emg_csv, read_trial_csv
+from .trial import Subject, Trial
+
+
+#: ``emg_units`` of :func:`read_trial_files` (``cspine run --emg-units``, a manifest's column) →
+#: :data:`cspine_pin.emg.EMG_UNITS` (raw EMG is normalised by the MVE files).
+EMG_UNIT_OPTIONS = {"percent": "percent_mve", "fraction": "fraction_mve", "raw": "mV"}
+
+
+def _names(value: str | Sequence[str] | None, field: str) -> list[str] | None:
+    """A list of names, from a comma-separated text (``a,b,c``) or a sequence; None stays None."""
+    if value is None:
+        return None
+    names = [t.strip() for t in (value.split(",") if isinstance(value, str) else value)]
+    if not all(names):
+        raise InvalidInputError(field, f"empty name in {value!r}")
+    return names
+
+
+def _mve_files(paths: Sequence[str | Path], channels: list[str] | None, rate: float | None, units: str,
+               exclude: list[str]) -> tuple[EmgRecording, ...]:
+    """MVE recordings: C3D files by their suffix, CSV files in the EMG file's layout."""
+    return tuple(emg_from_c3d(p, channels, units, exclude) if str(p).lower().endswith(".c3d")
+                 else read_emg_csv(p, emg_channels=channels, emg_rate=rate, emg_units=units, exclude_channels=exclude)
+                 for p in paths)
+
+
+def read_trial_files(*, c3d: str | Path | None = None, neutral: str | Path | None = None,
+                     angles: str | Path | None = None, emg: str | Path | None = None, mve: Sequence[str | Path] = (),
+                     angles_rate: float | None = None, angles_columns: str | Sequence[str] | None = None,
+                     emg_rate: float | None = None, emg_channels: str | Sequence[str] | None = None,
+                     emg_units: str | None = None, exclude_channels: Iterable[str] = (), helmet: str | None = None,
+                     percentile: float | None = None, sex: str | None = None, emg_required: bool = True) -> Trial:
+    """A trial from its files, as ``cspine run`` and a batch manifest name them.
+
+    Either a C3D file (markers, EMG and rates inside; ``neutral``: a static C3D trial whose
+    markers define the neutral posture) or an angle file with an EMG file; ``mve``: the MVE
+    files (C3D by suffix, else CSV in the EMG file's layout).  ``emg_units`` is ``percent``,
+    ``fraction`` or ``raw`` (:data:`EMG_UNIT_OPTIONS`); list options take a sequence or a
+    comma-separated text.  ``helmet``, ``percentile`` and ``sex`` override a C3D file's own.
+    ``emg_required``: the solver needs EMG.  Errors name the keyword at fault.
+    """
+    from ..model.neck import validate_helmet
+
+    channels = _names(emg_channels, "emg_channels")
+    if emg_units is not None and emg_units not in EMG_UNIT_OPTIONS:
+        raise InvalidInputError("emg_units", f"unknown units {emg_units!r}; known: {', '.join(EMG_UNIT_OPTIONS)}")
+    units = None if emg_units is None else EMG_UNIT_OPTIONS[emg_units]
+    exclude = list(exclude_channels)
+    mve = list(mve)
+
+    def subject_fields(defaults: dict[str, Any]) -> dict[str, Any]:
+        fields: dict[str, Any] = {}
+        chosen = helmet if helmet is not None else defaults.get("helmet")
+        if chosen is not None:
+            fields["helmet"] = validate_helmet(chosen)
+        if percentile is not None or sex is not None or "percentile" in defaults or "sex" in defaults:
+            fields["subject"] = Subject(percentile if percentile is not None else defaults.get("percentile", 50.0),
+                                        sex if sex is not None else defaults.get("sex", "male"))
+        return fields
+
+    if c3d is not None:
+        for field, value in (("angles", angles), ("emg", emg), ("angles_rate", angles_rate),
+                             ("angles_columns", angles_columns), ("emg_rate", emg_rate)):
+            if value is not None:
+                raise InvalidInputError(field, "give either a C3D file or an angles file with an EMG file, not both")
+        data = read_c3d(c3d)
+        fields = subject_fields(dict(data.subject))
+        if neutral is not None:
+            fields["neutral_markers"] = markers_from_c3d(neutral)
+        trial = trial_from_c3d(data, emg_channels=channels, emg_units=units, exclude_channels=exclude, **fields)
+        if mve:
+            if trial.emg is None:
+                raise InvalidInputError("mve", f"{c3d} has no EMG to normalise")
+            # the MVE files carry the units the trial's EMG was read in (the file's, or emg_units)
+            trial = trial.replace(mve=_mve_files(mve, channels, None, trial.emg.units, exclude))
+        return trial
+    if neutral is not None:
+        raise InvalidInputError("neutral", "applies to a C3D file (angle files hold head-thorax angles already)")
+    if angles is None:
+        raise InvalidInputError("angles", "required (or a C3D file)")
+    if emg is None and emg_required:
+        raise InvalidInputError("emg", "required by the EMG-assisted solvers (without EMG use static_optimization)")
+    if emg is None and (mve or exclude or channels or units or emg_rate is not None):
+        raise InvalidInputError("emg", "EMG options without an EMG file")
+    trial = read_trial_csv(angles, emg, angles_columns=_names(angles_columns, "angles_columns"), angles_rate=angles_rate,
+                           emg_channels=channels, emg_rate=emg_rate, emg_units=units or "mV", exclude_channels=exclude,
+                           **subject_fields({"helmet": "none"}))
+    if mve:
+        trial = trial.replace(mve=_mve_files(mve, channels, emg_rate, trial.emg.units, exclude))
+    return trial
