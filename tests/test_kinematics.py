@@ -7,6 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from cspine_pin import InvalidInputError, OutOfRangeOfMotionError, posture_from_rotations, rotation_from_angles
 from cspine_pin.model import kinematics as K
+from cspine_pin.signals import lowpass
 
 
 def random_angles_deg(rng, n):
@@ -104,12 +105,12 @@ def test_lowpass_is_zero_lag_and_minus_3_db_at_the_cutoff():
     # Measured on the filter itself: the gain of the forward-backward filter at fc, from the
     # response to a long sinusoid at fc.
     t = np.arange(0, 60, 1 / rate)
-    y = K.lowpass(np.sin(2 * np.pi * fc * t), rate, fc)
+    y = lowpass(np.sin(2 * np.pi * fc * t), rate, fc)
     gain = np.sqrt(2) * np.std(y[500:-500])
     assert gain == pytest.approx(1 / np.sqrt(2), rel=0.02)
     t = np.arange(0, 20, 1 / rate)
     x = np.sin(2 * np.pi * 0.5 * t)
-    y = K.lowpass(x, rate, fc)
+    y = lowpass(x, rate, fc)
     inner = slice(100, -100)
     np.testing.assert_allclose(y[inner], x[inner], atol=2e-3)          # no phase lag at 0.5 Hz
 

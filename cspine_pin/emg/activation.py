@@ -36,7 +36,7 @@ from scipy.ndimage import maximum_filter1d
 from scipy.signal import bilinear, lfilter, lfilter_zi
 
 from ..exceptions import ConvergenceError, InvalidInputError
-from ..model.kinematics import lowpass, validate_rate
+from ..signals import lowpass, validate_rate
 
 #: Winter's correction for one pass of a critically damped 2nd-order filter, C = √(2^(1/2n) − 1), n = 1.
 CRITICAL_DAMPING_CORRECTION = math.sqrt(2.0 ** 0.5 - 1.0)

@@ -13,7 +13,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..exceptions import InvalidInputError
-from ..model.kinematics import validate_rate
+from ..signals import validate_rate
 
 RAW_UNITS: tuple[str, ...] = ("V", "mV", "uV", "counts")
 NORMALISED_UNITS: tuple[str, ...] = ("fraction_mve", "percent_mve")

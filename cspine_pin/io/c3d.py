@@ -18,7 +18,7 @@ import numpy as np
 from ..emg import EMG_UNITS, EmgRecording
 from ..exceptions import InvalidInputError
 from ..files import write_atomically
-from ..model.kinematics import validate_rate
+from ..signals import validate_rate
 from .tables import thesis_emg_channels
 from .trial import HEAD_MARKERS, MARKERS, THORAX_MARKERS, Subject, Trial, markers_from_rotations
 

@@ -28,7 +28,8 @@ from ..emg.activation import ActivationModel
 from ..model.dynamics import FRAMES
 from ..emg import ChannelActivation, EmgMap, EmgRecording, MuscleActivation, map_to_muscles, process_emg
 from ..exceptions import InvalidInputError
-from ..model.kinematics import head_thorax_angles, rotation_from_angles, validate_rate
+from ..model.kinematics import head_thorax_angles, rotation_from_angles
+from ..signals import validate_rate
 from ..model.neck import validate_helmet
 from ..model.range_of_motion import ROTATIONS
 from ..model.scaling import validate_percentile, validate_sex

@@ -21,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 from scipy.interpolate import make_interp_spline
-from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
 from ..exceptions import ConvergenceError, InvalidInputError, OutOfRangeOfMotionError
+from ..signals import lowpass, validate_rate
 from .neck import NeckModel
 from .range_of_motion import LEVELS, ROTATIONS
 
@@ -193,36 +193,6 @@ def posture_from_rotations(model: NeckModel, head_rotation: np.ndarray, thorax_r
 
 
 # --- rates -----------------------------------------------------------------------------------
-def validate_rate(rate_hz: float, field: str = "rate_hz") -> float:
-    r = float(rate_hz)
-    if not np.isfinite(r) or r <= 0:
-        raise InvalidInputError(field, f"must be a positive sampling rate in Hz, got {rate_hz!r}")
-    return r
-
-
-def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float = 6.0) -> np.ndarray:
-    """Zero-lag low-pass along axis 0: 2nd-order Butterworth forward and backward.
-
-    The cut-off of each pass is raised so that the two-pass filter is -3 dB at ``cutoff_hz``:
-    Winter's correction C = (2^(1/n) - 1)^(1/4) for n = 2 passes (Winter 2009, §3.4.4.3) applied
-    to the pre-warped frequency of the bilinear transform, tan(π f_pass/fs) = tan(π f_c/fs) / C,
-    which makes it exact for the digital filter too.
-    """
-    rate_hz = validate_rate(rate_hz)
-    correction = (2.0 ** 0.5 - 1.0) ** 0.25
-    if not 0 < cutoff_hz < rate_hz / 2:
-        raise InvalidInputError("cutoff_hz", f"{cutoff_hz} Hz must lie between 0 and the Nyquist rate {rate_hz / 2} Hz")
-    f_pass = rate_hz / np.pi * np.arctan(np.tan(np.pi * cutoff_hz / rate_hz) / correction)
-    wn = f_pass / (rate_hz / 2.0)
-    if not 0 < wn < 1:
-        raise InvalidInputError("cutoff_hz", f"{cutoff_hz} Hz is not below the Nyquist rate of {rate_hz / 2} Hz "
-                                             "after the two-pass correction")
-    b, a = butter(2, wn)
-    x = np.asarray(x, dtype=float)
-    pad = min(3 * max(len(a), len(b)), len(x) - 1)
-    return filtfilt(b, a, x, axis=0, padlen=pad)
-
-
 def differentiate(x: np.ndarray, rate_hz: float, order: int = 1) -> np.ndarray:
     """Time derivative of samples along axis 0, by an interpolating quintic spline (O(h⁵))."""
     x = np.asarray(x, dtype=float)

@@ -175,7 +175,7 @@ def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> Tria
     """A TrialSpec from a row of stripped cells ('' = not given); InvalidInputError names line and column."""
     from ..io import EMG_UNIT_OPTIONS
     from ..emg import UNDRIVEN_RULES, validate_undriven
-    from ..model.kinematics import validate_rate
+    from ..signals import validate_rate
     from ..model.neck import validate_helmet
     from ..solve.optimization import SOLVERS
     from ..model.scaling import validate_percentile, validate_sex
