@@ -19,7 +19,8 @@ from .study.batch import ONE_THREAD_ENV
 from .study.benchmark import BENCH_REFERENCE_FRAMES, benchmark, one_thread
 from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
-from .names import SUMMARY_COLUMNS
+from .io import EMG_UNIT_OPTIONS
+from .names import HELMETS, SEXES, SUMMARY_COLUMNS
 
 class UsageError(CspinePinError):
     """A command line that argparse cannot parse."""
@@ -229,8 +230,8 @@ def _bench(args: argparse.Namespace) -> int:
 
 def _subject_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--percentile", type=float, default=50.0, help="stature percentile in (0, 100) (default 50)")
-    p.add_argument("--sex", default="male", help="male or female (default male)")
-    p.add_argument("--helmet", default="none", help="none, hOnly, hNVG or hCW_NVG (default none)")
+    p.add_argument("--sex", default="male", choices=SEXES, help="default male")
+    p.add_argument("--helmet", default="none", choices=HELMETS, help="Table 5.1's conditions (default none)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -269,21 +270,22 @@ def _run_parser(sub) -> None:
     g = p.add_argument_group("EMG (either source)")
     g.add_argument("--emg-channels", metavar="A,B,...", help="channel name of every EMG column (C3D: the analog "
                                                              "labels to read)")
-    g.add_argument("--emg-units", metavar="UNITS", help="percent or fraction (of MVE, already normalised) or raw "
-                                                        "(needs --mve; default raw, C3D: the file's units)")
+    g.add_argument("--emg-units", choices=tuple(EMG_UNIT_OPTIONS), help="percent or fraction (of MVE, already "
+                                                                     "normalised) or raw (needs --mve; default raw, "
+                                                                     "C3D: the file's units)")
     g.add_argument("--exclude-channel", metavar="NAME", action="append", default=[],
                    help="drop an unusable channel (repeat); its muscles follow the undriven rule")
     g.add_argument("--mve", metavar="FILE", action="append", default=[],
                    help="MVE trial for raw EMG (repeat), in the EMG file's layout or C3D")
     g = p.add_argument_group("subject")
-    g.add_argument("--helmet", help="none, hOnly, hNVG or hCW_NVG (default none)")
+    g.add_argument("--helmet", choices=HELMETS, help="Table 5.1's conditions (default none, C3D: the file's)")
     g.add_argument("--percentile", type=float, help="stature percentile in (0, 100) (default 50)")
-    g.add_argument("--sex", help="male or female (default male)")
+    g.add_argument("--sex", choices=SEXES, help="default male")
     g = p.add_argument_group("solver")
-    g.add_argument("--solver", default="emg_assisted", help=f"one of {', '.join(SOLVERS)} (default emg_assisted)")
+    g.add_argument("--solver", default="emg_assisted", choices=tuple(SOLVERS), help="default emg_assisted")
     g.add_argument("--soft", action="store_true", help="on an infeasible frame minimise the moment residual, "
                                                        "then the cost (status soft; its loads stay NaN)")
-    g.add_argument("--undriven", metavar="RULE", help=f"muscles no channel drives: {', '.join(UNDRIVEN_RULES)} "
+    g.add_argument("--undriven", choices=UNDRIVEN_RULES, help="muscles no channel drives "
                                                       "(default the map's: passive, the thesis's)")
     g.add_argument("--undriven-value", metavar="X", type=float, help="activation of undriven muscles, fraction "
                                                                      "of MVE (implies --undriven constant)")
@@ -345,8 +347,8 @@ def _batch_parser(sub) -> None:
     g.add_argument("--force", action="store_true", help="rerun the trials already done too")
     g = p.add_argument_group("solver (the manifest's solver, undriven and undriven_value columns override these "
                              "per trial)")
-    g.add_argument("--solver", default="emg_assisted", help=f"one of {', '.join(SOLVERS)} (default emg_assisted)")
-    g.add_argument("--undriven", metavar="RULE", help=f"muscles no channel drives: {', '.join(UNDRIVEN_RULES)} "
+    g.add_argument("--solver", default="emg_assisted", choices=tuple(SOLVERS), help="default emg_assisted")
+    g.add_argument("--undriven", choices=UNDRIVEN_RULES, help="muscles no channel drives "
                                                       "(default the map's: passive, the thesis's)")
     g.add_argument("--undriven-value", metavar="X", type=float, help="activation of undriven muscles, fraction "
                                                                      "of MVE (implies --undriven constant)")

@@ -19,6 +19,8 @@ COMPONENTS: tuple[str, ...] = ("compression", "ap_shear", "ml_shear")
 #: Rigid segments, root (T1) first; each level joins a segment to the one below it.
 SEGMENTS: tuple[str, ...] = ("T1", "C7", "C6", "C5", "C4", "C3", "C2", "C1", "skull")
 SIDES: tuple[str, ...] = ("left", "right")
+#: The sexes of the anthropometric tables (2.1-2.3) that eq 3.1 scales by.
+SEXES: tuple[str, ...] = ("male", "female")
 #: The helmet conditions of Table 5.1, in the order of models/anatomy/helmets.yaml (a test holds
 #: the two together).
 HELMETS: tuple[str, ...] = ("none", "hOnly", "hNVG", "hCW_NVG")

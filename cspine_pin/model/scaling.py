@@ -21,10 +21,9 @@ from scipy.optimize import least_squares
 from scipy.stats import norm
 
 from ..exceptions import InvalidInputError
-from ..names import SEGMENTS
+from ..names import SEGMENTS, SEXES
 from ..resources import anatomy
 
-SEXES: tuple[str, ...] = ("male", "female")
 
 
 def validate_percentile(percentile: float) -> float:
