@@ -13,6 +13,7 @@ import struct
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+import ezc3d
 import numpy as np
 
 from ..emg import EMG_UNITS, EmgRecording
@@ -99,8 +100,6 @@ def read_c3d(path: str | Path) -> C3dData:
     A truncated or malformed file is an InvalidInputError naming the file: ezc3d silently reads
     a file cut inside its data as a shorter one, so the file size is checked against its header.
     """
-    import ezc3d
-
     path = Path(path)
     if not path.is_file():
         raise InvalidInputError(str(path), "no such file")
@@ -195,8 +194,6 @@ def write_c3d(path: str | Path, data: C3dData) -> None:
     Everything is checked before anything is written, and the file is written to a temporary
     name and renamed, so an error never leaves a partial or stale file behind.
     """
-    import ezc3d
-
     pts, an, ratio = _check_c3d(data)
     path = Path(path)
     c = ezc3d.c3d()

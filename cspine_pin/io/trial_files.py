@@ -11,6 +11,7 @@ from typing import Any, Iterable, Sequence
 
 from ..emg import EmgRecording
 from ..exceptions import InvalidInputError
+from ..model.neck import validate_helmet
 from .c3d import emg_from_c3d, markers_from_c3d, read_c3d, trial_from_c3d
 from .tables import read_emg_csv, read_trial_csv
 from .trial import Subject, Trial
@@ -54,8 +55,6 @@ def read_trial_files(*, c3d: str | Path | None = None, neutral: str | Path | Non
     comma-separated text.  ``helmet``, ``percentile`` and ``sex`` override a C3D file's own.
     ``emg_required``: the solver needs EMG.  Errors name the keyword at fault.
     """
-    from ..model.neck import validate_helmet
-
     channels = _names(emg_channels, "emg_channels")
     if emg_units is not None and emg_units not in EMG_UNIT_OPTIONS:
         raise InvalidInputError("emg_units", f"unknown units {emg_units!r}; known: {', '.join(EMG_UNIT_OPTIONS)}")

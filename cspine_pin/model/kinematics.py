@@ -18,6 +18,8 @@ matrices (eq 3.10) and from quaternions; tests check that they agree.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 from scipy.interpolate import make_interp_spline
@@ -25,8 +27,10 @@ from scipy.spatial.transform import Rotation
 
 from ..exceptions import ConvergenceError, InvalidInputError, OutOfRangeOfMotionError
 from ..signals import lowpass, validate_rate
-from .neck import NeckModel
 from .range_of_motion import LEVELS, ROTATIONS
+
+if TYPE_CHECKING:                   # the model is only an argument here; neck imports this module
+    from .neck import NeckModel
 
 ORTHONORMAL_TOL = 1e-6
 

@@ -19,6 +19,7 @@ import xacro
 from ..exceptions import InvalidInputError, ModelBuildError
 from ..names import DOFS, HELMETS, LEVELS, ROTATIONS, SEGMENTS
 from ..resources import anatomy, meshes_dir, xacro_path
+from .kinematics import posture_from_angles
 from .scaling import format_factors, segment_scale_factors, validate_percentile, validate_sex
 
 #: Superior link of each level.
@@ -193,8 +194,6 @@ class NeckModel:
         relative to the thorax.  ``exact`` refines q by inverse kinematics so that the skull's
         orientation equals that rotation (see kinematics.exact_posture).
         """
-        from .kinematics import posture_from_angles
-
         angles = np.array([[flexion, lateral_bending, axial_rotation]], dtype=float)
         return posture_from_angles(self, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)[0]
 
