@@ -16,7 +16,8 @@ An implementation on Pinocchio of the EMG-driven whole-cervical-spine model of t
 
 from .emg.activation import ACTIVATION_MODELS, activation_model, critically_damped_lowpass
 from .anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
-from .study.batch import read_manifest, run_batch
+from .io.manifest import read_manifest
+from .study.batch import run_batch
 from .study.demo import run_demo
 from .model.dynamics import InverseDynamics, NetJointLoads, inverse_dynamics
 from .emg.processing import (ChannelActivation, EmgMap, EmgRecording, MuscleActivation, cci_falconer_winter, cci_rudolph,

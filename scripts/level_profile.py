@@ -45,12 +45,10 @@ ANTAGONIST = (0.2, 0.5, 0.9)
 def neutral_demand_Nm(subject: SyntheticSubject) -> np.ndarray:
     """(8,) the flexion moment (N·m, + flexion) the muscles must supply at each level, C0-C1 first,
     holding the neutral posture without a helmet (b = τ_rot − τ_lig − τ_disc, eq 3.30)."""
-    ev = subject.evaluator("none")
     q = posture_from_angles(subject.model("none"), np.array([POSTURES["neutral"]], dtype=float))
     zero = np.zeros_like(q)
-    loads = ev.dynamics.compute(q, zero, zero, trunk_rotation=np.eye(3)[None])
-    problem = ev.frame(q[0], zero[0], loads.tau[0], np.ones(ev.n_m))
-    return problem.b_Nm.reshape(len(ev.neck.levels), 3)[:, 0]
+    problem = subject.models.problems("none", q, zero, zero, np.eye(3)[None])
+    return problem.b_Nm[0].reshape(len(subject.model("none").levels), 3)[:, 0]
 
 
 def profile(subject: SyntheticSubject) -> dict:

@@ -26,7 +26,8 @@ import pytest
 import xarray as xr
 
 from cspine_pin import InvalidInputError
-from cspine_pin.study.batch import LOCK_FILE, MANIFEST_COLUMNS, SUMMARY_COLUMNS, _locked, read_manifest, run_batch
+from cspine_pin.io.manifest import MANIFEST_COLUMNS, read_manifest
+from cspine_pin.study.batch import LOCK_FILE, SUMMARY_COLUMNS, _locked, run_batch
 from cspine_pin.study.batch import ONE_THREAD_ENV
 from cspine_pin.study.benchmark import bench_trial
 from cspine_pin.cli import main

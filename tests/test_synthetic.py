@@ -17,8 +17,9 @@ from cspine_pin.emg.processing import mve_peaks, process_emg
 from cspine_pin.io.readers import thesis_emg_channels
 from cspine_pin.model.kinematics import posture_from_angles
 from cspine_pin.pipeline import run_trial
-from cspine_pin.study.synthetic import (EMG_BAND_HZ, HELMETS, MANIFEST_COLUMNS, MVC_MANIFEST_COLUMNS, POSTURES,
-                                  SyntheticSubject, load_trial, minimum_jerk, plateau_profile, read_manifest, write)
+from cspine_pin.io.manifest import load_trial, read_manifest
+from cspine_pin.study.synthetic import (EMG_BAND_HZ, HELMETS, POSTURES, SyntheticSubject, minimum_jerk, plateau_profile,
+                                        write)
 from cspine_pin.model.range_of_motion import LEVELS
 from cspine_pin.io.trial import MARKERS, markers_from_rotations
 from cspine_pin.model.kinematics import rot_z, rotation_from_angles
@@ -55,7 +56,7 @@ def mvc(subject):
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory, neutral, flex45, mvc):
-    """{format: (directory, records)} of the three trials written as C3D and as CSV."""
+    """{format: (directory, manifest rows)} of the three trials written as C3D and as CSV."""
     out = {}
     for fmt in ("c3d", "csv"):
         d = tmp_path_factory.mktemp(f"synthetic_{fmt}")
@@ -179,7 +180,7 @@ def test_mve_peaks_define_activation_one(subject):
 
 def test_neutral_channels_sit_at_half_to_three_percent_of_mve(written):
     d, records = written["c3d"]
-    trial = load_trial(next(r for r in records if r.posture == "neutral" and r.exertion is None))
+    trial = load_trial(next(r for r in records if r.conditions["posture"] == "neutral" and r.force is None))
     a = np.median(trial.channel_activation().activation[(trial.time_s >= HOLD_S[0]) & (trial.time_s <= HOLD_S[1])], 0)
     assert np.all((a > 0.005) & (a < 0.03)), dict(zip(CHANNELS, np.round(100 * a, 2)))
 
@@ -229,18 +230,27 @@ def test_mvc_force_is_on_the_head_and_the_emg_follows_it(subject, neutral, mvc):
 
 
 # --- files -----------------------------------------------------------------------------------------
+#: The columns of the manifests write() writes: the trial's files, its hold, the subject and the conditions.
+CONDITIONS = ("subject", "helmet", "percentile", "sex", "posture", "repetition")
+FILES = {"c3d": ("c3d", "mve"), "csv": ("angles", "emg", "mve")}
+RATES = {"c3d": (), "csv": ("angles_rate", "emg_rate")}
+LOAD_CELL = ("force", "force_frame", "load_point_x_m", "load_point_y_m", "load_point_z_m")
+
+
 @pytest.mark.parametrize("fmt", ["c3d", "csv"])
 def test_files_read_back_through_the_user_readers(written, neutral, flex45, mvc, fmt):
     d, records = written[fmt]
     assert [r.trial for r in records] == [neutral.name, flex45.name, mvc.name]
-    header = (d / "manifest.csv").read_text().splitlines()[0].split(",")
-    assert tuple(header) == MANIFEST_COLUMNS
-    assert tuple((d / "mvc_manifest.csv").read_text().splitlines()[0].split(",")) == MVC_MANIFEST_COLUMNS
-    back = read_manifest(d / "manifest.csv") + read_manifest(d / "mvc_manifest.csv")
+    header = tuple((d / "manifest.csv").read_text().splitlines()[0].split(","))
+    assert header == ("trial", *FILES[fmt], *RATES[fmt], "hold_start_s", "hold_end_s", *CONDITIONS)
+    assert tuple((d / "mvc_manifest.csv").read_text().splitlines()[0].split(",")) == (
+        "trial", *FILES[fmt], *LOAD_CELL, *RATES[fmt], "hold_start_s", "hold_end_s", *CONDITIONS, "exertion")
+    back = list(read_manifest(d / "manifest.csv")) + list(read_manifest(d / "mvc_manifest.csv", load_cell=True))
     assert back == records
     assert "s0/" in (d / "manifest.csv").read_text() and str(d) not in (d / "manifest.csv").read_text()
     assert records[0].hold_start_s == HOLD_S[0] and records[0].hold_end_s == HOLD_S[1]
     assert len(records[0].mve) == 4 and records[0].mve == records[2].mve
+    assert records[2].conditions["exertion"] == "flexion" and records[2].force_frame == "skull"
     for record, st in zip(back, (neutral, flex45, mvc)):
         tr = load_trial(record)
         assert tr.name == st.name and tr.helmet == st.helmet and tr.subject == st.trial.subject
@@ -271,7 +281,7 @@ def test_run_trial_on_synthetic_trials_doubles_compression_in_flexion(subject, w
         result = run_trial(model, trial, "emg_assisted", evaluator=ev, undriven="constant", undriven_value=0.02)
         assert result.solved_fraction > 0.9, record.trial
         summary = result.summary((record.hold_start_s, record.hold_end_s)).set_index("level")
-        compression[record.posture] = summary.loc["C5-C6", "compression_N"]
+        compression[record.conditions["posture"]] = summary.loc["C5-C6", "compression_N"]
     assert compression["neutral"] > 30.0
     assert compression["flex45"] > 1.5 * compression["neutral"], compression
 

@@ -1,7 +1,7 @@
 """A cohort in one run: every trial of a manifest through :func:`cspine_pin.pipeline.run_trial` on Dask.
 
 The manifest (CSV, one row per trial, ``docs/manifest.md``) names each trial's files and
-conditions; :func:`read_manifest` checks all of it before anything runs.  :func:`run_batch`
+conditions; :mod:`cspine_pin.io.manifest` checks all of it before anything runs.  :func:`run_batch`
 sends one task per trial to a ``dask.distributed`` cluster (a LocalCluster of processes by
 default, or a running scheduler by address) or runs them in this process (``workers=0``).
 
@@ -27,13 +27,9 @@ missing, the failed and the changed ones.
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
-import difflib
 import hashlib
-import io
 import json
-import math
 import os
 import re
 import shutil
@@ -43,10 +39,11 @@ import time
 import traceback
 import uuid
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from ..exceptions import InvalidInputError
 from ..files import write_atomically
+from ..io.manifest import Manifest, TrialSpec, load_trial, location, read_manifest
 from ..pipeline import COMPONENTS
 
 #: Environment that pins BLAS and OpenMP to one thread (read when the libraries load): the workers'.
@@ -55,19 +52,6 @@ ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_
 SUMMARY_COLUMNS: tuple[str, ...] = ("level", *(f"{c}_N" for c in COMPONENTS), "solved_fraction")
 #: Columns of batch.csv.
 STATUS_COLUMNS: tuple[str, ...] = ("trial", "status", "error", "seconds", "solved_fraction")
-FILE_COLUMNS: tuple[str, ...] = ("c3d", "neutral", "angles", "emg", "mve")
-READER_COLUMNS: tuple[str, ...] = ("angles_rate", "angles_columns", "emg_rate", "emg_channels", "emg_units",
-                                   "exclude_channels")
-RUN_COLUMNS: tuple[str, ...] = ("solver", "undriven", "undriven_value", "hold_start_s", "hold_end_s")
-SUBJECT_COLUMNS: tuple[str, ...] = ("helmet", "percentile", "sex")
-#: Columns that describe a trial's condition and are carried into summary.csv, as are unknown ones.
-CONDITION_COLUMNS: tuple[str, ...] = ("subject", *SUBJECT_COLUMNS, "posture", "repetition")
-#: Columns of a manifest of MVC trials (cspine_pin.study.synthetic's mvc_manifest.csv): refused, not run without their force.
-LOAD_CELL_COLUMNS: tuple[str, ...] = ("force", "force_frame", "load_point_x_m", "load_point_y_m", "load_point_z_m")
-#: Every column the manifest knows; any other is a condition.
-MANIFEST_COLUMNS: tuple[str, ...] = ("trial", *FILE_COLUMNS, *READER_COLUMNS, *RUN_COLUMNS, *CONDITION_COLUMNS)
-#: A trial id is its output directory's name: letters, digits, ``.``, ``_``, ``-``, starting with a letter or digit.
-TRIAL_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Subjects (percentile, sex, helmet) whose evaluators a worker keeps (each holds a model and its anatomy).
 CACHED_SUBJECTS = 8
 #: A hold window may reach this many frame intervals beyond the trial (rounding of hand-typed times).
@@ -77,272 +61,6 @@ LOCK_FILE = ".cspine-batch.lock"
 _NUMBER = re.compile(r"-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][-+]?[0-9]+)?")
 
 
-# --- the manifest ----------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True, eq=False)
-class TrialSpec:
-    """One manifest row, checked: absolute paths, numbers as floats, lists split; None where not given.
-
-    ``line`` is the row's line in the manifest (the header is line 1), for messages;
-    ``conditions`` maps the manifest's condition columns to the row's text.
-    """
-
-    trial: str
-    line: int
-    c3d: Path | None = None
-    neutral: Path | None = None
-    angles: Path | None = None
-    emg: Path | None = None
-    mve: tuple[Path, ...] = ()
-    angles_rate: float | None = None
-    angles_columns: tuple[str, ...] | None = None
-    emg_rate: float | None = None
-    emg_channels: tuple[str, ...] | None = None
-    emg_units: str | None = None
-    exclude_channels: tuple[str, ...] = ()
-    helmet: str | None = None
-    percentile: float | None = None
-    sex: str | None = None
-    solver: str | None = None
-    undriven: str | None = None
-    undriven_value: float | None = None
-    hold_start_s: float | None = None
-    hold_end_s: float | None = None
-    conditions: Mapping[str, str] = dataclasses.field(default_factory=dict)
-
-    @property
-    def files(self) -> tuple[Path, ...]:
-        """Every input file of the trial."""
-        return tuple(p for p in (self.c3d, self.neutral, self.angles, self.emg) if p is not None) + self.mve
-
-    @property
-    def window(self) -> tuple[float | None, float | None] | None:
-        """The hold window (s) of the summary, or None for the whole trial."""
-        if self.hold_start_s is None and self.hold_end_s is None:
-            return None
-        return self.hold_start_s, self.hold_end_s
-
-    def __repr__(self) -> str:
-        source = f"c3d={self.c3d.name}" if self.c3d else f"angles={self.angles.name}"
-        return f"TrialSpec({self.trial!r}, line {self.line}, {source})"
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Manifest:
-    """The trials of a manifest file, in its order, and its condition columns (summary.csv's)."""
-
-    path: Path
-    trials: tuple[TrialSpec, ...]
-    condition_columns: tuple[str, ...]
-
-    def __len__(self) -> int:
-        return len(self.trials)
-
-    def __iter__(self) -> Iterator[TrialSpec]:
-        return iter(self.trials)
-
-    def __repr__(self) -> str:
-        return (f"Manifest({str(self.path)!r}: {len(self.trials)} trials; conditions "
-                f"{', '.join(self.condition_columns)})")
-
-
-def _where(path: Path, line: int, column: str | None = None, trial: str | None = None) -> str:
-    text = f"{path.name} line {line}"
-    if trial:
-        text += f" (trial {trial})"
-    return f"{text}, column {column}" if column else text
-
-
-def _list(text: str, field: str) -> tuple[str, ...]:
-    if "," in text:
-        raise InvalidInputError(field, f"separate the names with ';', not ',': {text!r}")
-    names = tuple(t.strip() for t in text.split(";"))
-    if not all(names):
-        raise InvalidInputError(field, f"empty name in {text!r}")
-    return names
-
-
-def _number(text: str, field: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise InvalidInputError(field, f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise InvalidInputError(field, f"must be finite, got {text!r}")
-    return value
-
-
-def _spec(row: Mapping[str, str], line: int, base: Path, manifest: Path) -> TrialSpec:
-    """A TrialSpec from a row of stripped cells ('' = not given); InvalidInputError names line and column."""
-    from ..io.readers import EMG_UNIT_OPTIONS
-    from ..emg.processing import UNDRIVEN_RULES, validate_undriven
-    from ..model.kinematics import validate_rate
-    from ..model.neck import validate_helmet
-    from ..solve.optimization import SOLVERS
-    from ..model.scaling import validate_percentile, validate_sex
-
-    trial = row.get("trial", "")
-
-    def where(column: str) -> str:
-        return _where(manifest, line, column, trial if TRIAL_ID.fullmatch(trial) else None)
-
-    def fail(column: str, problem: str) -> InvalidInputError:
-        return InvalidInputError(where(column), problem)
-
-    if not trial:
-        raise fail("trial", "empty: every row needs a trial id")
-    if not TRIAL_ID.fullmatch(trial):
-        raise fail("trial", f"{trial!r} is not a safe directory name: use letters, digits, '.', '_' and '-', "
-                            "starting with a letter or digit, at most 100 characters")
-    given = {k: v for k, v in row.items() if v}
-    fields: dict[str, Any] = {"trial": trial, "line": line}
-    for column in FILE_COLUMNS:
-        if column not in given:
-            continue
-        texts = _list(given[column], where(column)) if column == "mve" else (given[column],)
-        paths = []
-        for text in texts:
-            p = Path(text).expanduser()
-            p = (p if p.is_absolute() else base / p).resolve()
-            if not p.is_file():
-                raise fail(column, f"no such file: {p}" if not p.exists() else f"not a file: {p}")
-            paths.append(p)
-        fields[column] = tuple(paths) if column == "mve" else paths[0]
-    if "c3d" in given and "angles" in given:
-        raise fail("angles", "give either c3d or angles (with emg), not both")
-    if "c3d" not in given and "angles" not in given:
-        raise fail("c3d" if "c3d" in row else "angles", "empty: give the trial's c3d or its angles file (with emg)")
-    if "c3d" in given:
-        for column in ("emg", "angles_rate", "angles_columns", "emg_rate"):
-            if column in given:
-                raise fail(column, "applies to angles files; a C3D file holds its EMG and rates")
-    else:
-        if "neutral" in given:
-            raise fail("neutral", "applies to c3d (angle files hold head-thorax angles already)")
-        if "emg" not in given:
-            for column in ("mve", "emg_channels", "emg_units", "emg_rate", "exclude_channels"):
-                if column in given:
-                    raise fail(column, "an EMG option without an emg file")
-    for column in ("angles_rate", "emg_rate"):
-        if column in given:
-            fields[column] = validate_rate(_number(given[column], where(column)), where(column))
-    for column in ("angles_columns", "emg_channels", "exclude_channels"):
-        if column in given:
-            fields[column] = _list(given[column], where(column))
-    if "emg_units" in given:
-        if given["emg_units"] not in EMG_UNIT_OPTIONS:
-            raise fail("emg_units", f"unknown units {given['emg_units']!r}; known: {', '.join(EMG_UNIT_OPTIONS)}")
-        fields["emg_units"] = given["emg_units"]
-    for column, validate in (("helmet", validate_helmet), ("percentile", validate_percentile), ("sex", validate_sex)):
-        if column in given:
-            try:
-                fields[column] = validate(given[column])
-            except InvalidInputError as exc:
-                raise fail(column, exc.problem) from None
-    if "solver" in given:
-        if given["solver"] not in SOLVERS:
-            raise fail("solver", f"unknown solver {given['solver']!r}; known: {', '.join(SOLVERS)}")
-        fields["solver"] = given["solver"]
-    if "undriven" in given:
-        if given["undriven"] not in UNDRIVEN_RULES:
-            raise fail("undriven", f"unknown rule {given['undriven']!r}; known: {', '.join(UNDRIVEN_RULES)}")
-        fields["undriven"] = given["undriven"]
-    if "undriven_value" in given:
-        value = _number(given["undriven_value"], where("undriven_value"))
-        if fields.get("undriven", "constant") != "constant":
-            raise fail("undriven_value", f"applies to the constant rule, not {fields['undriven']}")
-        try:
-            validate_undriven("constant", value)
-        except InvalidInputError as exc:
-            raise fail("undriven_value", exc.problem) from None
-        fields["undriven_value"] = value
-    for column in ("hold_start_s", "hold_end_s"):
-        if column in given:
-            fields[column] = _number(given[column], where(column))
-    if "hold_start_s" in fields and "hold_end_s" in fields and fields["hold_start_s"] >= fields["hold_end_s"]:
-        raise fail("hold_end_s", f"the hold ends ({fields['hold_end_s']:g} s) before it starts "
-                                 f"({fields['hold_start_s']:g} s)")
-    return TrialSpec(**fields)
-
-
-def read_manifest(path: str | Path) -> Manifest:
-    """Read and check a manifest (``docs/manifest.md``); paths are relative to its directory.
-
-    Every problem is an InvalidInputError whose field names the file, the line and the column
-    (``cohort.csv line 4 (trial s01_flex_2), column helmet: unknown helmet 'HGU-56'; ...``): a
-    missing required column, a duplicate or unsafe trial id, a missing file, an unknown helmet,
-    solver or rule, a value that is not a number, a column that looks like a misspelt option.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise InvalidInputError(str(path), f"cannot read the manifest: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise InvalidInputError(str(path), f"not a text file: {exc}") from None
-    # comment lines are blanked, not dropped, so that the reader's line numbers stay the file's
-    lines = ["" if ln.lstrip().startswith("#") else ln for ln in text.splitlines()]
-    reader = csv.reader(io.StringIO("\n".join(lines) + "\n"))
-    header: list[str] | None = None
-    rows: list[tuple[int, list[str]]] = []
-    try:
-        for cells in reader:
-            if not any(c.strip() for c in cells):
-                continue
-            if header is None:
-                header = [c.strip().lower() for c in cells]
-                header_line = reader.line_num
-            else:
-                rows.append((reader.line_num, [c.strip() for c in cells]))
-    except csv.Error as exc:
-        raise InvalidInputError(_where(path, reader.line_num), f"not valid CSV: {exc}") from None
-    if header is None:
-        raise InvalidInputError(str(path), "the manifest is empty: it needs a header row and a row per trial")
-    for i, name in enumerate(header):
-        if not name:
-            raise InvalidInputError(_where(path, header_line, f"{i + 1}"), "a column without a name")
-        if header.index(name) != i:
-            raise InvalidInputError(_where(path, header_line, name), "the column appears twice")
-    if "trial" not in header:
-        raise InvalidInputError(_where(path, header_line, "trial"), "missing: the manifest needs a trial column")
-    if "c3d" not in header and "angles" not in header:
-        raise InvalidInputError(_where(path, header_line, "c3d"), "missing: the manifest needs a c3d or an angles "
-                                                                  "column")
-    for name in header:
-        if name in LOAD_CELL_COLUMNS:
-            # run as a condition it would silently drop the force on the head
-            raise InvalidInputError(_where(path, header_line, name),
-                                    "a load on the head (an MVC trial's load cell) is not read by cspine batch yet: "
-                                    "run such trials with run_trial(..., external_force_N=...)")
-    options = [c for c in MANIFEST_COLUMNS if c not in CONDITION_COLUMNS]
-    for name in header:
-        if name not in MANIFEST_COLUMNS:
-            close = difflib.get_close_matches(name, options, n=1, cutoff=0.85)
-            if close:
-                raise InvalidInputError(_where(path, header_line, name),
-                                        f"unknown column; did you mean {close[0]}? (rename it if it is a condition)")
-    if not rows:
-        raise InvalidInputError(str(path), "the manifest names no trial")
-    base = path.resolve().parent
-    specs: list[TrialSpec] = []
-    seen: dict[str, int] = {}
-    conditions = tuple(c for c in header if c in CONDITION_COLUMNS or c not in MANIFEST_COLUMNS)
-    for line, cells in rows:
-        if len(cells) > len(header):
-            raise InvalidInputError(_where(path, line), f"{len(cells)} cells but the header has {len(header)} columns")
-        row = dict(zip(header, cells + [""] * (len(header) - len(cells))))
-        spec = _spec(row, line, base, path)
-        key = spec.trial.lower()        # one directory per trial on case-insensitive file systems too
-        if key in seen:
-            raise InvalidInputError(_where(path, line, "trial"), f"trial id {spec.trial!r} already used on line "
-                                                                 f"{seen[key]}")
-        seen[key] = line
-        specs.append(dataclasses.replace(spec, conditions={c: row[c] for c in conditions}))
-    if "helmet" not in conditions:
-        conditions = ("helmet", *conditions)
-    return Manifest(path.resolve(), tuple(specs), conditions)
-
-
-# --- one trial, on a worker ------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class RunSettings:
     """What applies to every trial unless its row says otherwise (run_trial's arguments)."""
@@ -415,20 +133,8 @@ def warm_up(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -
 
 
 def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
-    """The :class:`~cspine_pin.io.trial.Trial` of a manifest row, read as ``cspine run`` reads its options.
-
-    Named by the trial id.  InvalidInputErrors about options name the manifest's columns.
-    """
-    from ..io.readers import read_trial_files
-
-    # errors name the keyword, which is the manifest's column
-    trial = read_trial_files(
-        c3d=spec.c3d, neutral=spec.neutral, angles=spec.angles, emg=spec.emg, mve=spec.mve,
-        angles_rate=spec.angles_rate, angles_columns=spec.angles_columns or None, emg_rate=spec.emg_rate,
-        emg_channels=spec.emg_channels or None, emg_units=spec.emg_units, exclude_channels=spec.exclude_channels,
-        helmet=spec.helmet, percentile=spec.percentile, sex=spec.sex,
-        emg_required=not solver.startswith("static_optimization"))
-    return trial.replace(name=spec.trial)
+    """The Trial of a manifest row (:func:`~cspine_pin.io.manifest.load_trial`); EMG unless ``solver`` needs none."""
+    return load_trial(spec, emg_required=not solver.startswith("static_optimization"))
 
 
 def _check_window(spec: TrialSpec, trial) -> None:
@@ -743,12 +449,12 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
         raise InvalidInputError("scheduler", f"an address or a distributed.Client, got {type(scheduler).__name__}")
     if not isinstance(threads_per_worker, int) or threads_per_worker < 1:
         raise InvalidInputError("threads_per_worker", f"must be a whole number >= 1, got {threads_per_worker!r}")
-    manifest = manifest if isinstance(manifest, Manifest) else read_manifest(manifest)
+    manifest = manifest if isinstance(manifest, Manifest) else read_manifest(manifest, solvers=SOLVERS)
     settings = RunSettings(solver, undriven, undriven_value, exact, dict(solver_options))
     for spec in manifest:
         if spec.emg is None and spec.c3d is None and not settings.for_trial(spec)["solver"].startswith(
                 "static_optimization"):
-            raise InvalidInputError(_where(manifest.path, spec.line, "emg", spec.trial),
+            raise InvalidInputError(location(manifest.path, spec.line, "emg", spec.trial),
                                     f"required by solver {settings.for_trial(spec)['solver']} (without EMG use "
                                     "solver static_optimization)")
     out = Path(out_dir)
@@ -890,5 +596,5 @@ def _run_on_dask(client, pending: Sequence[tuple[TrialSpec, str]], out: Path, se
         client.cancel([f for f in futures if not f.done()])     # interrupted: a shared scheduler drops the rest
 
 
-__all__ = ["BatchResult", "MANIFEST_COLUMNS", "Manifest", "RunSettings", "TrialSpec", "fingerprint", "local_client",
-           "read_manifest", "read_trial", "run_batch", "run_one", "warm_up"]
+__all__ = ["BatchResult", "RunSettings", "fingerprint", "local_client", "read_trial", "run_batch", "run_one",
+           "warm_up"]

@@ -43,6 +43,8 @@ import numpy as np
 
 from ..exceptions import InvalidInputError
 from ..files import write_atomically
+from ..io.manifest import write_manifest
+from .synthetic import SyntheticSubject, write
 
 #: The thesis's protocol (§4.2.1) and the subset of ``--quick``.
 FULL_POSTURES: tuple[str, ...] = ("neutral", "lat20", "ext30", "flex45", "rot45", "rot45ext30", "rot45flex45")
@@ -257,23 +259,21 @@ def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str
     return paths
 
 
-_SUBJECTS: dict[int, Any] = {}          # this process's synthetic subjects, by seed
+_SUBJECTS: dict[int, SyntheticSubject] = {}   # this process's synthetic subjects, by seed
 _WRITTEN: dict[tuple[str, str], Path] = {}   # the MVE files this process has written
 
 
 def _make_trial(seed: int, posture: str, helmet: str, repetition: int, hold_s: float, data_dir: str):
-    """One synthetic trial written to ``data_dir``: (manifest records, posture, fraction of the hold
+    """One synthetic trial written to ``data_dir``: (its manifest rows, posture, fraction of the hold
     whose known solution balances the moments).  Runs on a worker or here."""
     from threadpoolctl import threadpool_limits
-
-    from .synthetic import SyntheticSubject, write
 
     if seed not in _SUBJECTS:
         _SUBJECTS[seed] = SyntheticSubject(seed=seed)
     with threadpool_limits(limits=1):
         st = _SUBJECTS[seed].trial(posture, helmet, repetition, hold_s=hold_s)
-        records = write(data_dir, [st], format="c3d", manifests=False, written=_WRITTEN)
-    return records, st.posture, float(np.mean(st.solution_status[st.hold_frames] == "solved"))
+        specs = write(data_dir, [st], format="c3d", manifests=False, written=_WRITTEN)
+    return specs, st.posture, float(np.mean(st.solution_status[st.hold_frames] == "solved"))
 
 
 def _map(client, fn: Callable, specs: list[tuple], progress: bool, what: str) -> list:
@@ -317,7 +317,6 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     import pandas as pd
 
     from .batch import local_client, run_batch
-    from .synthetic import SyntheticSubject, write_manifest
 
     started = time.perf_counter()
     out = Path(out_dir)
@@ -336,7 +335,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
         client = None if workers == 0 else stack.enter_context(local_client(workers or os.cpu_count() or 1))
         # the trials are made where they are analysed: on the cluster's workers, one task each
         made = _map(client, _make_trial, specs, progress, "synthetic trials")
-        write_manifest(manifest, [r for records, _, _ in made for r in records])
+        write_manifest(manifest, [spec for specs, _, _ in made for spec in specs])
         truth_held: dict[str, list[float]] = {}
         for _, posture, held in made:
             truth_held.setdefault(posture, []).append(held)
