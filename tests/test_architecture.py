@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -51,3 +52,11 @@ def test_an_upward_import_breaks_the_contract(copy_of_the_package, module, upwar
         added.unlink()
     assert out.returncode != 0, out.stdout
     assert "BROKEN" in out.stdout and f"cspine_pin.{module[:-3].replace('/', '.')}" in out.stdout
+
+
+def test_every_sub_package_is_installed():
+    """pyproject.toml lists its packages by hand (the data package maps models/ into it): a new
+    sub-package missing from that list would be absent from a wheel."""
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    on_disk = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "cspine_pin").rglob("__init__.py")}
+    assert on_disk <= listed, sorted(on_disk - listed)
