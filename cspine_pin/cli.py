@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .study.batch import ONE_THREAD_ENV
-from .study.benchmark import BENCH_REFERENCE_FRAMES, benchmark, one_thread
+from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
 from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
 

@@ -88,6 +88,7 @@ class NeckEvaluator:
         self.l_slice = a.ligament_slice()
         self.rest_m = a.rest_length_m[self.m_slice]
         self.f_max = a.muscles.element_f_max_N
+        self.path_data = a.paths.create_data()
 
     def element_activation(self, muscles: Sequence[str], sides: Sequence[str], activation: np.ndarray) -> np.ndarray:
         """(N, E_m) element activations from (N, columns) per (muscle, side) activations."""
@@ -104,11 +105,11 @@ class NeckEvaluator:
             activation: (E_m,) element activations in [0, 1].
         """
         a = self.anatomy
-        st = a.paths.evaluate(q, v)
+        st = a.paths.evaluate(self.path_data, q, v)
         jac = st.jacobian
         if self.reference:
             # The thesis's method: tendon excursion by perturbing every DOF (eq 3.26-3.27).
-            jac = finite_difference_jacobian(a.paths, q)
+            jac = finite_difference_jacobian(a.paths, self.path_data, q)
             st.velocity_m_s = jac @ v
         tau_tissue = np.zeros_like(tau)
         if self.use_ligaments and self.n_l:
@@ -145,8 +146,8 @@ class NeckEvaluator:
         n = len(q)
         if self.reference:
             # the thesis's method: finite-difference tendon excursions, frame by frame
-            jac = np.stack([finite_difference_jacobian(a.paths, qi) for qi in q])
-            length = np.stack([a.paths.lengths(qi) for qi in q])
+            jac = np.stack([finite_difference_jacobian(a.paths, self.path_data, qi) for qi in q])
+            length = np.stack([a.paths.lengths(self.path_data, qi) for qi in q])
             vel = np.einsum("nej,nj->ne", jac, v)
 
             def jacobian(rows: slice, columns: np.ndarray) -> np.ndarray:
@@ -155,7 +156,7 @@ class NeckEvaluator:
             def transpose_product(force: np.ndarray, rows: slice) -> np.ndarray:
                 return np.einsum("nej,ne->nj", jac[:, rows], force)
         else:
-            batch = a.paths.evaluate_batch(q, v)
+            batch = a.paths.evaluate_batch(self.path_data, q, v)
             length, vel = batch.length_m, batch.velocity_m_s
             jacobian, transpose_product = batch.jacobian, batch.transpose_product
         tau_tissue = np.zeros_like(tau)

@@ -37,21 +37,22 @@ def main() -> None:
     qs = np.stack([neck.posture(*a) for a in angles])
     vs = np.gradient(qs, axis=0) * 50.0
     ps = anat.paths
-    ps.evaluate(qs[0], vs[0])
+    data = ps.create_data()
+    ps.evaluate(data, qs[0], vs[0])
     start = time.perf_counter()
     for q, v in zip(qs, vs):
-        ps.evaluate(q, v)
+        ps.evaluate(data, q, v)
     per_frame = (time.perf_counter() - start) / args.frames
     # the pipeline's way: chunks of 50 frames at once, the Jacobian in blocks (PathSet.evaluate_batch)
-    ps.evaluate_batch(qs[:50], vs[:50])
+    ps.evaluate_batch(data, qs[:50], vs[:50])
     start = time.perf_counter()
     for k in range(0, args.frames, 50):
-        ps.evaluate_batch(qs[k:k + 50], vs[k:k + 50])
+        ps.evaluate_batch(data, qs[k:k + 50], vs[k:k + 50])
     per_frame_batch = (time.perf_counter() - start) / args.frames
     n_ref = 5
     start = time.perf_counter()
     for q in qs[:n_ref]:
-        finite_difference_jacobian(ps, q)
+        finite_difference_jacobian(ps, data, q)
     ref = (time.perf_counter() - start) / n_ref
     out = {"elements": ps.n_paths, "points": len(ps.point_local), "segments": len(ps.seg_a),
            "ms_per_frame": per_frame * 1e3, "batch_ms_per_frame": per_frame_batch * 1e3,

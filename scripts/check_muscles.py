@@ -334,7 +334,7 @@ def trimesh_clearance(anat, q, end_margin_m: float = 2e-3, depth_m: float = 1e-3
     data = anat.model.createData()
     pin.forwardKinematics(anat.model, data, q)
     ps = anat.paths
-    pts = ps.evaluate(q).points_world_m
+    pts = ps.evaluate(ps.create_data(), q).points_world_m
     meshes = {}
     for seg in ORDER:
         mesh = trimesh.load(MESHES / f"{seg}.stl", force="mesh")

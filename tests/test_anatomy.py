@@ -2,12 +2,16 @@
 
 import functools
 import json
+import pickle
+import shutil
 
 import numpy as np
 import pytest
+import yaml
 
-from cspine_pin import LEVELS
-from cspine_pin.anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
+from cspine_pin import LEVELS, ModelBuildError
+from cspine_pin import resources
+from cspine_pin.anatomy.anatomy import Anatomy, capacity_Nm, landmarks_mm, muscle_summary
 from cspine_pin.cli import main
 from cspine_pin.anatomy.authoring.clearance import BoneClearance
 from cspine_pin.anatomy.paths import finite_difference_jacobian
@@ -87,8 +91,9 @@ def test_left_and_right_are_exact_mirror_images(anat):
     names = anat.paths.names
     pairs = mirror_pairs(names)
     assert len(pairs) >= anat.muscles.n_elements // 2
-    p = anat.paths.evaluate(anat.neck.neutral()).points_world_m
     ps = anat.paths
+    data = ps.create_data()
+    p = ps.evaluate(data, anat.neck.neutral()).points_world_m
     # Neutral: every left point mirrors its right twin (the same path index).
     for li, ri in pairs[:: max(1, len(pairs) // 50)]:
         segs_l = np.flatnonzero(ps.seg_path == li)
@@ -98,7 +103,7 @@ def test_left_and_right_are_exact_mirror_images(anat):
     # A posture and its mirror: left lengths become right lengths.
     q = anat.neck.posture(20, 10, 30)
     qm = anat.neck.posture(20, -10, -30)
-    lengths, mirrored = anat.paths.lengths(q), anat.paths.lengths(qm)
+    lengths, mirrored = ps.lengths(data, q), ps.lengths(data, qm)
     np.testing.assert_allclose(lengths[pairs[:, 0]], mirrored[pairs[:, 1]], atol=1e-12)
 
 
@@ -108,8 +113,9 @@ def test_analytic_jacobian_equals_tendon_excursion_for_every_element(anat, seed)
     neck = anat.neck
     q = neck.posture(*rng.uniform([-35, -15, -50], [35, 15, 50]))
     q[neck.translational_index.ravel()] = rng.uniform(-5e-4, 5e-4, 24)
-    jac = anat.paths.evaluate(q).jacobian
-    np.testing.assert_allclose(jac, finite_difference_jacobian(anat.paths, q, step=1e-6), atol=1e-6)
+    data = anat.paths.create_data()
+    jac = anat.paths.evaluate(data, q).jacobian
+    np.testing.assert_allclose(jac, finite_difference_jacobian(anat.paths, data, q, step=1e-6), atol=1e-6)
 
 
 SIGN_NAMES = {"flexion": 0, "lateral_bending": 1, "axial_rotation": 2}
@@ -233,3 +239,79 @@ def test_info_command_reports_the_inventory(capsys):
     assert set(info["ligaments"][0]) == {"name", "level", "elements"}
     assert set(info["capacity_Nm"]["C4-C5"]) == set(MEASURED_NM)
     assert main(["info"]) == 0 and "muscle" in capsys.readouterr().out
+
+
+# --- the data files ----------------------------------------------------------------------------------
+def test_data_files_are_shared_read_only():
+    """resources hands every caller one parsed copy of a file, so the copy refuses changes, deep down."""
+    data = load_yaml("muscles.yaml")
+    assert load_yaml("muscles.yaml") is data
+    with pytest.raises(TypeError, match="read-only"):
+        data["muscles"] = []
+    with pytest.raises(TypeError, match="read-only"):
+        data["muscles"][0]["pcsa_cm2"] = 1.0
+    with pytest.raises(TypeError, match="read-only"):
+        data["muscles"][0].update(pcsa_cm2=1.0)
+    with pytest.raises(TypeError, match="read-only"):
+        data.setdefault("extra", 1)
+    with pytest.raises(AttributeError):
+        data["muscles"].append({})                      # lists are tuples
+    assert isinstance(data, dict) and isinstance(data["muscles"], tuple)
+    assert pickle.loads(pickle.dumps(data)) == data
+    copy = {**data["muscles"][0], "pcsa_cm2": 1.0}     # a copy is the caller's
+    assert copy["pcsa_cm2"] == 1.0 != data["muscles"][0]["pcsa_cm2"]
+    marks = landmarks_mm()
+    with pytest.raises(TypeError, match="read-only"):
+        marks["T1"]["x"] = np.zeros(3)
+    with pytest.raises(ValueError, match="read-only"):
+        next(iter(marks["T1"].values()))[0] = 1.0
+
+
+@pytest.fixture()
+def data_dir(tmp_path, monkeypatch):
+    """A copy of models/anatomy that a test may break; the file caches emptied before and after."""
+    copy = tmp_path / "anatomy"
+    shutil.copytree(resources.anatomy_dir(), copy)
+    monkeypatch.setattr(resources, "anatomy_dir", lambda: copy)
+    resources.anatomy.cache_clear()
+    landmarks_mm.cache_clear()
+    yield copy
+    resources.anatomy.cache_clear()
+    landmarks_mm.cache_clear()
+
+
+@pytest.mark.parametrize("name, damage", [
+    *((name, "missing") for name in ("muscles.yaml", "ligaments.yaml", "landmarks.yaml", "discs.yaml", "segments.yaml")),
+    # landmarks.yaml, empty or missing, used to become an empty table
+    ("landmarks.yaml", "empty"), ("landmarks.yaml", "not YAML"), ("landmarks.yaml", "unreadable")])
+def test_a_missing_or_broken_data_file_stops_the_build_naming_it(data_dir, neck, name, damage):
+    path = data_dir / name
+    if damage == "missing":
+        path.unlink()
+    elif damage == "empty":
+        path.write_text("# nothing but a comment\n")
+    elif damage == "not YAML":
+        path.write_text("muscles: [unclosed\n")
+    else:
+        path.write_bytes(b"\xff\xfe not utf-8")
+    with pytest.raises(ModelBuildError, match=name.replace(".", r"\.")):
+        Anatomy(neck)
+
+
+def edit_ligaments(directory, change):
+    path = directory / "ligaments.yaml"
+    data = yaml.safe_load(path.read_text())
+    change(data)
+    path.write_text(yaml.safe_dump(data))
+
+
+def test_ligament_factors_are_given_or_refused(data_dir, neck):
+    """A type with level factors must list the level; the subject's sex must have an entry (empty = 1)."""
+    edit_ligaments(data_dir, lambda d: d["parameters"]["ALL"]["level_factors"].pop("C5-C6"))
+    with pytest.raises(ModelBuildError, match="'ALL' have level_factors but none for C5-C6"):
+        Anatomy(neck)
+    shutil.copy(resources.models_dir() / "anatomy" / "ligaments.yaml", data_dir / "ligaments.yaml")
+    resources.anatomy.cache_clear()
+    edit_ligaments(data_dir, lambda d: d["sex_factors"].pop("male"))
+    with pytest.raises(ModelBuildError, match="sex_factors has no entry for 'male'"):
+        Anatomy(neck)

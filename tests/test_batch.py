@@ -17,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -26,12 +27,13 @@ import pytest
 import xarray as xr
 
 from cspine_pin import InvalidInputError
-from cspine_pin.study.batch import LOCK_FILE, MANIFEST_COLUMNS, SUMMARY_COLUMNS, _locked, read_manifest, run_batch
-from cspine_pin.study.batch import ONE_THREAD_ENV
+from cspine_pin.study.batch import MANIFEST_COLUMNS, SUMMARY_COLUMNS, read_manifest, run_batch, subject
+from cspine_pin.study.batch_outputs import LOCK_FILE, locked
+from cspine_pin.study.benchmark import ONE_THREAD_ENV
 from cspine_pin.study.benchmark import bench_trial
 from cspine_pin.cli import main
 from cspine_pin.io.readers import read_trial_csv, trial_from_c3d, write_trial_c3d
-from cspine_pin.pipeline import run_trial
+from cspine_pin.pipeline import NeckEvaluator, run_trial
 from cspine_pin.io.trial import Subject
 
 from conftest import build
@@ -168,6 +170,23 @@ def test_a_running_scheduler_by_address(cohort, tmp_path):
 
 
 # --- failures ----------------------------------------------------------------------------------------
+def test_trials_of_one_subject_in_threads_at_once_equal_each_alone():
+    """A worker's threads share a subject's model and anatomy (descriptions, built once); each trial
+    runs on its own NeckEvaluator, so trials at once give what each gives alone."""
+    neck, anatomy = subject(50, "male", "none")
+    assert subject(50.0, "male", "none")[1] is anatomy
+    trials = [bench_trial(n) for n in (40, 55, 70, 85)]
+
+    def run(trial):
+        return run_trial(neck, trial, evaluator=NeckEvaluator(neck, anatomy), **UNDRIVEN).dataset["joint_load_N"].values
+
+    alone = [run(t) for t in trials]
+    with ThreadPoolExecutor(4) as pool:
+        together = list(pool.map(run, trials * 2))
+    for got, want in zip(together, alone * 2):
+        np.testing.assert_array_equal(got, want)
+
+
 def test_a_corrupt_file_fails_its_trial_only_and_the_cli_exits_1(cohort, tmp_path, capsys):
     d = cohort.parent
     garbage = np.random.default_rng(0).bytes(4096)       # the same bytes every run; no C3D signature
@@ -328,7 +347,7 @@ def _in_group(process, pgid):
 def test_two_batches_cannot_write_one_directory(cohort, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    with _locked(out):
+    with locked(out):
         with pytest.raises(InvalidInputError, match="another cspine batch is writing"):
             run_batch(cohort, out, workers=0, **UNDRIVEN)
     assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]

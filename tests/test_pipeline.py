@@ -172,7 +172,7 @@ def test_static_optimization_forces_come_back_through_emg_assisted(neck, ev):
                    passive_force_N=passive.force_passive_N)
     assert so.solved
     # the activations that make those forces: a = f_active / (F_max f_l(ℓ/ℓ₀) f_v(−ℓ̇/ℓ₀)), eq 3.14-3.17
-    state = ev.anatomy.paths.evaluate(q, v)
+    state = ev.anatomy.paths.evaluate(ev.path_data, q, v)
     length, velocity = state.length_m[ev.m_slice], state.velocity_m_s[ev.m_slice]
     hill = ev.anatomy.hill
     f_l = active_force_length(length / ev.rest_m, hill)

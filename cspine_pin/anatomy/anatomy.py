@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -21,7 +21,7 @@ from ..exceptions import ModelBuildError
 from ..model.neck import LEVEL_CHILD, LEVEL_PARENT, NeckModel
 from .paths import PathPoint, PathSet
 from ..model.range_of_motion import LEVELS
-from ..resources import anatomy as load_yaml
+from ..resources import FrozenDict, anatomy as load_yaml
 from ..model.scaling import SEGMENTS
 from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length, max_isometric_force_N
 
@@ -30,6 +30,8 @@ SIDES = ("left", "right")
 SEGMENT_JOINT = {"T1": "universe", **{seg: f"{lvl.replace('-', '_')}_axial_rotation"
                                       for lvl, seg in LEVEL_CHILD.items()}}
 SEGMENT_ORDER = {seg: i for i, seg in enumerate(SEGMENTS)}   # T1 = 0 ... skull = 8
+#: Eq 3.12's factors where the data give none.
+UNIT_FACTORS: Mapping[str, float] = FrozenDict(a_force=1.0, a_disp=1.0)
 
 
 def mirror_name(name: str) -> str:
@@ -41,16 +43,15 @@ def mirror_name(name: str) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def landmarks_mm() -> dict[str, dict[str, np.ndarray]]:
-    """Every landmark of every segment, both sides, mm, unscaled: segments.yaml + landmarks.yaml."""
+def landmarks_mm() -> Mapping[str, Mapping[str, np.ndarray]]:
+    """Every landmark of every segment, both sides, mm, unscaled: segments.yaml + landmarks.yaml.
+
+    Shared by every caller, hence read-only (FrozenDicts of read-only arrays).
+    """
     out: dict[str, dict[str, np.ndarray]] = {}
     for seg, entry in load_yaml("segments.yaml")["segments"].items():
         out[seg] = {k: np.asarray(v, dtype=float) for k, v in entry["landmarks_mm"].items()}
-    try:
-        extra = load_yaml("landmarks.yaml") or {}
-    except FileNotFoundError:
-        extra = {}
-    for seg, marks in extra.items():
+    for seg, marks in load_yaml("landmarks.yaml").items():
         if seg not in out:
             raise ModelBuildError(f"landmarks.yaml: unknown segment {seg!r}")
         for name, spec in marks.items():
@@ -60,7 +61,10 @@ def landmarks_mm() -> dict[str, dict[str, np.ndarray]]:
             out[seg][name] = p
             if name.endswith("_left"):
                 out[seg][mirror_name(name)] = p * [1.0, -1.0, 1.0]
-    return out
+    for marks in out.values():
+        for p in marks.values():
+            p.flags.writeable = False
+    return FrozenDict({seg: FrozenDict(marks) for seg, marks in out.items()})
 
 
 def resolve_point(spec: Any, mirror: bool = False) -> tuple[str, np.ndarray]:
@@ -130,6 +134,16 @@ class LigamentTable:
         return len(self.element_names)
 
 
+def _level_factors(parameters: Mapping[str, Any], key: str, level: str) -> Mapping[str, float]:
+    """Eq 3.12's a_force, a_disp of a ligament type at a level: 1 for a type without level factors
+    (those outside Table 3.3), an error for a level that a type with level factors leaves out."""
+    if "level_factors" not in parameters:
+        return UNIT_FACTORS
+    if level not in parameters["level_factors"]:
+        raise ModelBuildError(f"ligaments.yaml: parameters {key!r} have level_factors but none for {level}")
+    return parameters["level_factors"][level]
+
+
 class Anatomy:
     """Muscles, ligaments and discs of one NeckModel, with their paths.
 
@@ -159,7 +173,7 @@ class Anatomy:
         self.muscles = self._load_muscles(point, paths, names)
         self.ligaments = self._load_ligaments(point, paths, names, neck)
         self.paths = PathSet(self.model, paths, names)
-        self.rest_length_m = self.paths.lengths(neck.neutral())
+        self.rest_length_m = self.paths.lengths(self.paths.create_data(), neck.neutral())
         if np.any(self.rest_length_m <= 1e-4):
             bad = self.paths.names[int(np.argmin(self.rest_length_m))]
             raise ModelBuildError(f"element {bad} has a neutral length under 0.1 mm")
@@ -171,10 +185,7 @@ class Anatomy:
 
     # --- loading ---------------------------------------------------------------------------
     def _load_muscles(self, point, paths, names) -> MuscleTable:
-        try:
-            data = load_yaml("muscles.yaml")
-        except FileNotFoundError:
-            data = {"muscles": []}
+        data = load_yaml("muscles.yaml")
         m_names, m_sides, m_pcsa, m_groups, m_actions = [], [], [], [], []
         e_names, e_muscle, e_pcsa, e_levels = [], [], [], []
         for entry in data["muscles"]:
@@ -201,12 +212,11 @@ class Anatomy:
                            max_isometric_force_N(e_pcsa_arr, self.hill), tuple(e_levels))
 
     def _load_ligaments(self, point, paths, names, neck: NeckModel) -> LigamentTable:
-        try:
-            data = load_yaml("ligaments.yaml")
-        except FileNotFoundError:
-            data = {"parameters": {}, "ligaments": []}
+        data = load_yaml("ligaments.yaml")
         params = data["parameters"]
-        sex = (data.get("sex_factors") or {}).get(neck.sex, {}) or {}
+        if neck.sex not in data["sex_factors"]:
+            raise ModelBuildError(f"ligaments.yaml: sex_factors has no entry for {neck.sex!r} (an empty one means 1)")
+        sex = data["sex_factors"][neck.sex]
         l_names, l_levels = [], []
         e_names, e_lig, k, sig, mu, af, ad, n = [], [], [], [], [], [], [], []
         for entry in data["ligaments"]:
@@ -214,8 +224,8 @@ class Anatomy:
             if key not in params:
                 raise ModelBuildError(f"ligament {entry['name']} {entry['level']}: no parameters {key!r}")
             par = params[key]
-            level_f = (par.get("level_factors") or {}).get(entry["level"], {"a_force": 1.0, "a_disp": 1.0})
-            sex_f = sex.get(key, {"a_force": 1.0, "a_disp": 1.0})
+            level_f = _level_factors(par, key, entry["level"])
+            sex_f = sex.get(key, UNIT_FACTORS)             # FORMAT.md: a type a sex does not list keeps 1
             specs = [(el, False) for el in entry["elements"]]
             if entry.get("mirror"):
                 specs += [(el, True) for el in entry["elements"]]
@@ -271,16 +281,10 @@ class Anatomy:
         """Disc restoring moments (..., discs, 3) at q (..., 48) (eq 3.13)."""
         return self.discs.moment_Nm(np.asarray(q)[..., self.disc_index])
 
-    def disc_generalized_forces(self, q: np.ndarray) -> np.ndarray:
-        """τ (48,) from the discs: their moments on the rotary DOF of their levels."""
-        tau = np.zeros(self.neck.model.nv)
-        tau[self.disc_index.ravel()] = self.disc_moments_Nm(q).ravel()
-        return tau
-
     def moment_arms_mm(self, q: np.ndarray | None = None) -> np.ndarray:
         """(muscle elements, 8, 3) moment arms −∂ℓ/∂q on the rotary DOF, mm; + = flexion, left bending, left rotation."""
         q = self.neck.neutral() if q is None else q
-        jac = self.paths.evaluate(q).jacobian[self.muscle_slice()]
+        jac = self.paths.evaluate(self.paths.create_data(), q).jacobian[self.muscle_slice()]
         return -jac[:, self.neck.rotational_index] * 1e3
 
     def __repr__(self) -> str:
@@ -321,7 +325,7 @@ def capacity_Nm(anat: Anatomy, q: np.ndarray | None = None) -> dict[str, dict[st
     left/right rotation.
     """
     q = anat.neck.neutral() if q is None else q
-    st = anat.paths.evaluate(q)
+    st = anat.paths.evaluate(anat.paths.create_data(), q)
     sl = anat.muscle_slice()
     force = anat.muscles.element_f_max_N * active_force_length(st.length_m[sl] / anat.rest_length_m[sl], anat.hill)
     arms = -st.jacobian[sl][:, anat.neck.rotational_index]                # m, (E, 8, 3)

@@ -18,6 +18,10 @@ the per-frame evaluation does not go through the frames one by one but vectorise
   A path's Jacobian is the sum over its segments; segments inside one body drop out exactly
   (their length is constant).
 
+As in Pinocchio, the description and the workspace are apart: a :class:`PathSet` is built once and
+not changed (its arrays are read-only); :meth:`PathSet.create_data` gives a :class:`PathData`, the
+``pin.Data`` and buffers that every evaluation writes into, one per evaluator or thread.
+
 Frames go through together (``PathSet.evaluate_batch``; ``evaluate`` is a batch of one): the
 segments sharing a band form one group, whose rows for all frames are one batched product of
 their (u, p_b × u) with J⁰'s band columns; the Jacobian stays in these blocks, from which come
@@ -65,10 +69,33 @@ class PathState:
 
 
 
+class PathData:
+    """The workspace of one :class:`PathSet` (:meth:`PathSet.create_data`), as ``pin.Data`` is a model's.
+
+    Attributes:
+        paths: the PathSet it belongs to.
+        pin_data: the ``pin.Data`` of ``paths.model`` that every evaluation writes into.
+        points_grouped_m: (3, points) buffer of :meth:`PathSet.lengths`, grouped by body.
+        scatters: where :meth:`PathBatch.jacobian` puts the Jacobian's entries, per (rows,
+            columns) asked for (filled on first use).
+    Two evaluations at once on one PathData would overwrite each other: one per evaluator or thread.
+    """
+
+    def __init__(self, paths: "PathSet") -> None:
+        self.paths = paths
+        self.pin_data = paths.model.createData()
+        self.points_grouped_m = np.empty((3, len(paths.point_local)))
+        self.scatters: dict[tuple, tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int]]] = {}
+
+    def __repr__(self) -> str:
+        return f"PathData(of {self.paths!r}, {len(self.scatters)} scatter patterns cached)"
+
+
 class PathBatch:
     """Lengths, velocities and ∂ℓ/∂q of N frames (:meth:`PathSet.evaluate_batch`).
 
     Attributes:
+        data: the PathData it was evaluated in (its scatter patterns serve :meth:`jacobian`).
         length_m, velocity_m_s: (N, paths).
         jacobian_values: (N, entries) the Jacobian's entries on the path set's fixed pattern
             (``PathSet.jacobian_pattern``: one entry per segment crossing a DOF; a path's
@@ -76,9 +103,10 @@ class PathBatch:
     :meth:`jacobian` gives dense rows, :meth:`transpose_product` the products Jᵀ f.
     """
 
-    def __init__(self, paths: "PathSet", length_m: np.ndarray, velocity_m_s: np.ndarray,
+    def __init__(self, data: PathData, length_m: np.ndarray, velocity_m_s: np.ndarray,
                  jacobian_values: np.ndarray, points_grouped_m: np.ndarray) -> None:
-        self.paths = paths
+        self.data = data
+        self.paths = data.paths
         self.length_m = length_m
         self.velocity_m_s = velocity_m_s
         self.jacobian_values = jacobian_values
@@ -94,7 +122,7 @@ class PathBatch:
         ``columns`` (DOF indices, default all nv) picks and orders the columns, e.g. the
         rotational DOF for moment arms.
         """
-        layers, shape = self.paths._scatter(rows, columns)
+        layers, shape = self.paths._scatter(self.data, rows, columns)
         out = np.zeros((self.n_frames, shape[0] * shape[1]))
         for k, (entries, targets) in enumerate(layers):     # a path's entries on one DOF: different layers
             if k == 0:
@@ -121,7 +149,10 @@ class PathBatch:
 
 
 class PathSet:
-    """A set of via-point paths on a Pinocchio model, evaluated together.
+    """A set of via-point paths on a Pinocchio model, evaluated together: the description.
+
+    Built once, then read-only (its arrays too); the evaluations write into a :class:`PathData`
+    from :meth:`create_data`, so that evaluators sharing one PathSet share nothing mutable.
 
     Args:
         model: the Pinocchio model; a frame is added for every distinct path point (in place).
@@ -192,8 +223,6 @@ class PathSet:
         fixed = np.setdiff1d(np.arange(len(self.seg_path)), self._moving)
         fixed_len = np.linalg.norm(self.point_local[self.seg_b[fixed]] - self.point_local[self.seg_a[fixed]], axis=1)
         self._fixed_length_m = np.bincount(self.seg_path[fixed], weights=fixed_len, minlength=len(self.names))
-        self._points = np.empty((3, len(points)))
-        self.data = model.createData()
         self._batch_groups = self._band_groups()
         # evaluate_batch takes the moving segments group after group, their signs folded in
         self._batch_segments = self._moving[np.concatenate([g[0] for g in self._batch_groups])] \
@@ -217,7 +246,15 @@ class PathSet:
         #: (path, DOF) of every entry of ``PathBatch.jacobian_values``.
         self.jacobian_pattern = (path_of, column_of)
         self._n_entries = len(path_of)
-        self._scatters: dict[tuple, tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int]]] = {}
+        _read_only(vars(self).values())
+
+    def create_data(self) -> PathData:
+        """A new workspace for this PathSet (its own ``pin.Data`` and buffers)."""
+        return PathData(self)
+
+    def _check(self, data: PathData) -> None:
+        if data.paths is not self:
+            raise InvalidInputError("data", f"{data!r} belongs to another PathSet; use this one's create_data()")
 
     def _band_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """The moving segments grouped by the columns of their band, for :meth:`evaluate_batch`.
@@ -247,8 +284,9 @@ class PathSet:
                         np.array(cols, dtype=int)))
         return out
 
-    def _scatter(self, rows: slice, columns: np.ndarray | None) -> tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int]]:
-        """Where the Jacobian entries go in a dense (paths in rows) × columns block (cached).
+    def _scatter(self, data: PathData, rows: slice,
+                 columns: np.ndarray | None) -> tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int]]:
+        """Where the Jacobian entries go in a dense (paths in rows) × columns block (cached in ``data``).
 
         Layers of (entries, flat targets), the targets of one layer distinct: the k-th entry of
         a (path, DOF) pair goes to layer k, so each layer is one gather and one scatter-add.
@@ -257,7 +295,7 @@ class PathSet:
         nv = self.model.nv
         columns = np.arange(nv) if columns is None else np.asarray(columns, dtype=int)
         key = (start, stop, columns.tobytes())
-        if key not in self._scatters:
+        if key not in data.scatters:
             position = np.full(nv, -1)
             position[columns] = np.arange(len(columns))
             path, column = self.jacobian_pattern
@@ -268,48 +306,41 @@ class PathSet:
             first = np.r_[True, ranked[1:] != ranked[:-1]]
             layer = np.arange(len(order)) - np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))
             layers = [(keep[order[layer == k]], ranked[layer == k]) for k in range(int(layer.max(initial=-1)) + 1)]
-            self._scatters[key] = (layers, (stop - start, len(columns)))
-        return self._scatters[key]
+            data.scatters[key] = (layers, (stop - start, len(columns)))
+        return data.scatters[key]
 
     @property
     def n_paths(self) -> int:
         return len(self.names)
 
-    def _grouped_points(self, data: pin.Data) -> np.ndarray:
-        """World positions (3 × points, m, grouped by body) from placements in ``data.oMi``."""
-        out = self._points
-        for j, lo, hi, local in self._groups:          # a handful of bodies, not the points
-            placement = data.oMi[j]
-            np.matmul(placement.rotation, local, out=out[:, lo:hi])
-            out[:, lo:hi] += placement.translation[:, None]
-        return out
-
-    def points_world(self, data: pin.Data) -> np.ndarray:
-        """World positions (points × 3, m, in point order) from placements in ``data.oMi``."""
-        return self._grouped_points(data)[:, self._inverse_order].T
-
-    def lengths(self, q: np.ndarray) -> np.ndarray:
+    def lengths(self, data: PathData, q: np.ndarray) -> np.ndarray:
         """Path lengths (m) at q (kinematics only; used by the finite-difference reference)."""
-        d = self.data
-        pin.forwardKinematics(self.model, d, q)
-        p = self._grouped_points(d)
+        self._check(data)
+        pin.forwardKinematics(self.model, data.pin_data, q)
+        p = data.points_grouped_m
+        for j, lo, hi, local in self._groups:          # a handful of bodies, not the points
+            placement = data.pin_data.oMi[j]
+            np.matmul(placement.rotation, local, out=p[:, lo:hi])
+            p[:, lo:hi] += placement.translation[:, None]
         delta = p[:, self._gb] - p[:, self._ga]
         seg = np.sqrt(np.einsum("ij,ij->j", delta, delta))
         return np.bincount(self.seg_path, weights=seg, minlength=self.n_paths)
 
-    def evaluate(self, q: np.ndarray, v: np.ndarray | None = None) -> PathState:
-        """Lengths, lengthening velocities and ∂ℓ/∂q at (q, v), from one kinematics pass.
+    def evaluate(self, data: PathData, q: np.ndarray, v: np.ndarray | None = None) -> PathState:
+        """Lengths, lengthening velocities and ∂ℓ/∂q at (q, v), from one kinematics pass in ``data``.
 
         One frame of :meth:`evaluate_batch` (one implementation for both), the Jacobian dense.
         """
+        self._check(data)
         nv = self.model.nv
         if not len(self.seg_a):
             return PathState(np.zeros(0), np.zeros(0), np.zeros((0, nv)), np.zeros((3, 0)), np.zeros(0, dtype=int))
-        batch = self.evaluate_batch(np.asarray(q, dtype=float)[None], None if v is None else np.asarray(v, float)[None])
+        batch = self.evaluate_batch(data, np.asarray(q, dtype=float)[None],
+                                    None if v is None else np.asarray(v, float)[None])
         return PathState(batch.length_m[0], batch.velocity_m_s[0], batch.jacobian()[0],
                          batch.points_grouped_m[:, :, 0].copy(), self._inverse_order)
 
-    def evaluate_batch(self, q: np.ndarray, v: np.ndarray | None = None) -> "PathBatch":
+    def evaluate_batch(self, data: PathData, q: np.ndarray, v: np.ndarray | None = None) -> PathBatch:
         """:meth:`evaluate` for N frames at once: q (N, nq), v (N, nv) → :class:`PathBatch`.
 
         Pinocchio runs once per frame (``computeJointJacobians``: the placements and J⁰); all
@@ -318,10 +349,11 @@ class PathSet:
         its products (velocities, Jᵀ f) and the dense rows a caller asks for come from the
         blocks.
         """
+        self._check(data)
         q = np.atleast_2d(np.asarray(q, dtype=float))
         n, nv = len(q), self.model.nv
         v = np.zeros((n, nv)) if v is None else np.atleast_2d(np.asarray(v, dtype=float))
-        d = self.data
+        d = data.pin_data
         homogeneous = np.empty((n, len(self.body_ids), 4, 4))
         bodies = self.body_ids
         jac0 = np.empty((n, 6, nv))
@@ -358,16 +390,29 @@ class PathSet:
             block = values[:, lo:hi].reshape(n, len(members), len(cols))             # a view
             np.matmul(arm_by_frame[:, rows], jac0[:, :, cols], out=block)
             velocity[:, paths] += (block @ v[:, cols, None])[..., 0]                  # paths unique here
-        return PathBatch(self, length.T, velocity, values, p)
+        return PathBatch(data, length.T, velocity, values, p)
+
+    def __repr__(self) -> str:
+        return (f"PathSet({self.n_paths} paths, {len(self.point_local)} points, {len(self.seg_a)} segments "
+                f"on a model of {self.model.nv} DOF)")
 
 
-def finite_difference_jacobian(paths: PathSet, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
-    """The thesis's tendon-excursion Jacobian (eq 3.26-3.27): perturb each DOF, central differences."""
+def _read_only(values) -> None:
+    """Make the arrays among ``values`` (and inside their tuples and lists) read-only."""
+    for value in values:
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+        elif isinstance(value, (tuple, list)):
+            _read_only(value)
+
+
+def finite_difference_jacobian(paths: PathSet, data: PathData, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """The thesis's tendon-excursion Jacobian (eq 3.26-3.27): perturb each DOF, central differences (in ``data``)."""
     q = np.asarray(q, dtype=float)
     jac = np.empty((paths.n_paths, paths.model.nv))
     for k in range(paths.model.nv):
         dq = np.zeros(paths.model.nv)
         dq[k] = step
-        jac[:, k] = (paths.lengths(pin.integrate(paths.model, q, dq))
-                     - paths.lengths(pin.integrate(paths.model, q, -dq))) / (2 * step)
+        jac[:, k] = (paths.lengths(data, pin.integrate(paths.model, q, dq))
+                     - paths.lengths(data, pin.integrate(paths.model, q, -dq))) / (2 * step)
     return jac

@@ -5,10 +5,12 @@ conditions; :func:`read_manifest` checks all of it before anything runs.  :func:
 sends one task per trial to a ``dask.distributed`` cluster (a LocalCluster of processes by
 default, or a running scheduler by address) or runs them in this process (``workers=0``).
 
-Each worker builds a subject's model and evaluator once and keeps it for the trials that follow
-(:func:`warm_up`).  A worker writes its trial's outputs itself, into a hidden temporary
-directory renamed into place when complete, so that a killed worker or client loses no finished
-trial and never leaves a partial one.  In ``out_dir``::
+Each worker builds a subject's model and anatomy once and keeps them for the trials that follow
+(:func:`subject`, :func:`warm_up`): descriptions, shared by the worker's threads; each trial runs on
+its own NeckEvaluator (its own Pinocchio data and path workspace).  A worker writes its trial's
+outputs itself, into a hidden temporary directory renamed into place when complete
+(:mod:`cspine_pin.study.batch_outputs`), so that a killed worker or client loses no finished trial
+and never leaves a partial one.  In ``out_dir``::
 
     trials/<trial>/result.nc      every variable, frame by frame (TrialResult.to_netcdf)
     trials/<trial>/summary.csv    median loads per level over the hold window, solved frames only
@@ -26,6 +28,7 @@ missing, the failed and the changed ones.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import csv
 import dataclasses
@@ -36,8 +39,6 @@ import json
 import math
 import os
 import re
-import shutil
-import tempfile
 import threading
 import time
 import traceback
@@ -45,12 +46,26 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
-from ..exceptions import InvalidInputError
-from ..files import write_atomically
-from ..pipeline import COMPONENTS
+import dask
+# the readers and xarray import these on first use; loaded with this module, a worker's first trial does not pay
+import ezc3d  # noqa: F401
+import netCDF4  # noqa: F401
+import pandas as pd
+from distributed import Client, LocalCluster, as_completed
+from tqdm import tqdm
 
-#: Environment that pins BLAS and OpenMP to one thread (read when the libraries load): the workers'.
-ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+from ..anatomy.anatomy import Anatomy
+from ..emg.processing import validate_undriven
+from ..exceptions import InvalidInputError
+from ..io.readers import read_trial_files
+from ..io.trial import Trial
+from ..model.neck import NeckModel
+from ..pipeline import COMPONENTS, NeckEvaluator, run_trial
+from ..solve.optimization import SOLVERS
+from .batch_outputs import (is_complete, locked, one_line, previous_record, remove_temporary, write_failure,
+                            write_frame, write_outcome)
+from .benchmark import BENCH_UNDRIVEN, ONE_THREAD_ENV, bench_trial
+
 #: Columns of every summary.csv, after the trial and its conditions in the combined one.
 SUMMARY_COLUMNS: tuple[str, ...] = ("level", *(f"{c}_N" for c in COMPONENTS), "solved_fraction")
 #: Columns of batch.csv.
@@ -68,12 +83,11 @@ LOAD_CELL_COLUMNS: tuple[str, ...] = ("force", "force_frame", "load_point_x_m", 
 MANIFEST_COLUMNS: tuple[str, ...] = ("trial", *FILE_COLUMNS, *READER_COLUMNS, *RUN_COLUMNS, *CONDITION_COLUMNS)
 #: A trial id is its output directory's name: letters, digits, ``.``, ``_``, ``-``, starting with a letter or digit.
 TRIAL_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
-#: Subjects (percentile, sex, helmet) whose evaluators a worker keeps (each holds a model and its anatomy).
+#: Subjects (percentile, sex, helmet) whose model and anatomy a worker keeps.
 CACHED_SUBJECTS = 8
 #: A hold window may reach this many frame intervals beyond the trial (rounding of hand-typed times).
 HOLD_SLACK_FRAMES = 1.0
 TRIALS_DIR = "trials"
-LOCK_FILE = ".cspine-batch.lock"
 _NUMBER = re.compile(r"-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][-+]?[0-9]+)?")
 
 
@@ -362,65 +376,54 @@ class RunSettings:
         return {"solver": spec.solver or self.solver, "undriven": rule, "undriven_value": value}
 
 
-_EVALUATORS: dict[tuple[float, str, str], list] = {}
-_EVALUATORS_LOCK = threading.Lock()
-_BUILD_LOCK = threading.Lock()
-#: Reading a trial's files and writing its NetCDF, one thread at a time (HDF5 is not thread-safe:
-#: two threads writing NetCDF files at once crash the process).
-_IO_LOCK = threading.Lock()
+_SUBJECTS: collections.OrderedDict[tuple[float, str, str], tuple[NeckModel, Anatomy]] = collections.OrderedDict()
+#: Held while a subject is looked up or built.  The build runs xacro, which keeps its include stack
+#: and included files in module globals (``xacro.filestack``, ``xacro.all_includes``): two builds at
+#: once in one process would mix them.  Held for the look-up too, so that a subject two threads ask
+#: for at once is built once.
+_SUBJECTS_LOCK = threading.Lock()
+#: Held while a trial's NetCDF file is written.  The HDF5 in netCDF4's wheels is built without thread
+#: safety ("Threadsafety: OFF" in its settings), netCDF4 releases the GIL around its C calls (``with
+#: nogil`` on nc_def_dim, nc_def_var, nc_put_att... in _netCDF4.pyx, since 1.6.1), and xarray's HDF5
+#: lock covers the data writes, not the creation of dimensions, variables and attributes: four
+#: threads writing four files through xarray crash the process (segfault, "free(): invalid
+#: pointer"; netCDF4 1.7.5, xarray 2026.9).  It also keeps ``dask.config.set``, which changes the
+#: whole process's configuration, to one thread at a time.  Reading needs no lock: ezc3d's bindings
+#: keep the GIL, and each thread reads its own files.
+_NETCDF_LOCK = threading.Lock()
 
 
-@contextlib.contextmanager
-def _evaluator(percentile: float, sex: str, helmet: str):
-    """A NeckEvaluator of this subject, from this process's pool (built if none is free).
-
-    A pool rather than one evaluator per subject: with several threads per worker two trials of
-    one subject must not share the evaluator's workspaces.
-    """
-    from ..model.neck import NeckModel
-    from ..pipeline import NeckEvaluator
-
+def subject(percentile: float, sex: str, helmet: str) -> tuple[NeckModel, Anatomy]:
+    """This process's model and anatomy of a subject, built on first use and kept (at most
+    CACHED_SUBJECTS, the least recently used dropped).  Both are descriptions, never changed:
+    every thread shares them, each trial with its own :class:`NeckEvaluator`."""
     key = (float(percentile), sex, helmet)
-    with _EVALUATORS_LOCK:
-        free = _EVALUATORS.pop(key, [])
-        _EVALUATORS[key] = free                       # most recently used last
-        ev = free.pop() if free else None
-        while len(_EVALUATORS) > CACHED_SUBJECTS:
-            del _EVALUATORS[next(iter(_EVALUATORS))]
-    if ev is None:
-        with _BUILD_LOCK:               # xacro keeps its include stack in module globals: one build at a time
-            ev = NeckEvaluator(NeckModel.build(percentile=percentile, sex=sex, helmet=helmet))
-    try:
-        yield ev
-    finally:
-        with _EVALUATORS_LOCK:
-            _EVALUATORS.setdefault(key, []).append(ev)
+    with _SUBJECTS_LOCK:
+        if key not in _SUBJECTS:
+            neck = NeckModel.build(percentile=percentile, sex=sex, helmet=helmet)
+            _SUBJECTS[key] = (neck, Anatomy(neck))
+            while len(_SUBJECTS) > CACHED_SUBJECTS:
+                _SUBJECTS.popitem(last=False)
+        _SUBJECTS.move_to_end(key)
+        return _SUBJECTS[key]
 
 
 def warm_up(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -> None:
-    """Build a subject's model and evaluator in this process's pool and run a 6-frame trial on it.
+    """Build a subject's model and anatomy in this process and run a 6-frame trial on them.
 
-    What a worker's first trial would pay besides its own work (the model, the imports of the
-    readers, the solver and NetCDF): ``client.run(warm_up)`` before timing a batch.
+    What a worker's first trial would pay besides its own work (the model and anatomy, the
+    solver's first use): ``client.run(warm_up)`` before timing a batch.
     """
-    import ezc3d  # noqa: F401
-    import netCDF4  # noqa: F401
-
-    from .benchmark import BENCH_UNDRIVEN, bench_trial
-    from ..pipeline import run_trial
-
+    neck, anatomy = subject(percentile, sex, helmet)
     rule, value = BENCH_UNDRIVEN
-    with _evaluator(percentile, sex, helmet) as ev:
-        run_trial(ev.neck, bench_trial(6), evaluator=ev, undriven=rule, undriven_value=value)
+    run_trial(neck, bench_trial(6), evaluator=NeckEvaluator(neck, anatomy), undriven=rule, undriven_value=value)
 
 
-def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
+def read_trial(spec: TrialSpec, solver: str = "emg_assisted") -> Trial:
     """The :class:`~cspine_pin.io.trial.Trial` of a manifest row, read as ``cspine run`` reads its options.
 
     Named by the trial id.  InvalidInputErrors about options name the manifest's columns.
     """
-    from ..io.readers import read_trial_files
-
     # errors name the keyword, which is the manifest's column
     trial = read_trial_files(
         c3d=spec.c3d, neutral=spec.neutral, angles=spec.angles, emg=spec.emg, mve=spec.mve,
@@ -431,7 +434,7 @@ def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
     return trial.replace(name=spec.trial)
 
 
-def _check_window(spec: TrialSpec, trial) -> None:
+def _check_window(spec: TrialSpec, trial: Trial) -> None:
     """A hold window must hold frames and lie within the trial (within a frame interval)."""
     if spec.window is None:
         return
@@ -450,49 +453,6 @@ def _summary_text(frame) -> str:
     return frame[list(SUMMARY_COLUMNS)].to_csv(index=False, na_rep="NaN", lineterminator="\n")
 
 
-def _install(tmp: Path, target: Path) -> None:
-    """Rename the complete directory ``tmp`` to ``target``, replacing an earlier one (a failed or changed trial)."""
-    if target.exists():
-        old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
-        os.replace(target, old)
-        os.replace(tmp, target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, target)
-
-
-def _one_line(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-
-
-def _write_outcome(spec: TrialSpec, trials_dir: Path, record: dict[str, Any], files: Mapping[str, Callable[[str], None]]) -> None:
-    """Write a trial's files and trial.json into a temporary directory, then rename it into place."""
-    trials_dir.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=trials_dir, prefix=f".{spec.trial}.tmp-"))
-    try:
-        for name, write in files.items():
-            write(str(tmp / name))
-        (tmp / "trial.json").write_text(json.dumps(record, indent=1) + "\n")
-        os.chmod(tmp, 0o777 & ~_umask())
-        _install(tmp, trials_dir / spec.trial)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _failure(spec: TrialSpec, trials_dir: Path, record: dict[str, Any], exc: BaseException, trace: str) -> dict[str, Any]:
-    record = {**record, "status": "failed", "error": _one_line(exc)}
-    text = f"{record['error']}\n\n{trace}"
-    _write_outcome(spec, trials_dir, record, {"error.txt": lambda p: Path(p).write_text(text)})
-    return record
-
-
 def run_one(spec: TrialSpec, out_dir: str | Path, settings: RunSettings, fingerprint: str = "",
             run_id: str = "") -> dict[str, Any]:
     """Run one trial and write its outputs under ``out_dir/trials/<trial>``: the task a worker runs.
@@ -503,14 +463,10 @@ def run_one(spec: TrialSpec, out_dir: str | Path, settings: RunSettings, fingerp
     recomputes a finished task whose worker died before the client fetched its result) returns
     that record instead of running the trial again.
     """
-    import dask
-
-    from ..pipeline import run_trial
-
     start = time.perf_counter()
     trials_dir = Path(out_dir) / TRIALS_DIR
-    previous = _previous(trials_dir, spec.trial) if run_id else None
-    if previous and previous.get("run") == run_id and previous.get("status") == "done" and _complete(
+    previous = previous_record(trials_dir, spec.trial) if run_id else None
+    if previous and previous.get("run") == run_id and previous.get("status") == "done" and is_complete(
             trials_dir, spec.trial):
         return previous
     run = settings.for_trial(spec)
@@ -519,26 +475,24 @@ def run_one(spec: TrialSpec, out_dir: str | Path, settings: RunSettings, fingerp
                               **run, "exact": settings.exact, "window_s": spec.window,
                               "conditions": dict(spec.conditions), "host": os.uname().nodename, "pid": os.getpid()}
     try:
-        with _IO_LOCK:
-            trial = read_trial(spec, run["solver"])
+        trial = read_trial(spec, run["solver"])
         _check_window(spec, trial)
         record.update(helmet=trial.helmet, percentile=trial.subject.percentile, sex=trial.subject.sex,
                       frames=trial.n_frames)
-        with _evaluator(trial.subject.percentile, trial.subject.sex, trial.helmet) as ev:
-            result = run_trial(ev.neck, trial, run["solver"], evaluator=ev, exact=settings.exact,
-                               undriven=run["undriven"], undriven_value=run["undriven_value"],
-                               **settings.solver_options)
+        neck, anatomy = subject(trial.subject.percentile, trial.subject.sex, trial.helmet)
+        result = run_trial(neck, trial, run["solver"], evaluator=NeckEvaluator(neck, anatomy), exact=settings.exact,
+                           undriven=run["undriven"], undriven_value=run["undriven_value"], **settings.solver_options)
         summary = _summary_text(result.summary(window=spec.window))
         record.update(status="done", solved_fraction=result.solved_fraction, seconds=time.perf_counter() - start)
         # on a Dask worker xarray would take a cluster-wide dask Lock (a round trip to the scheduler) for
         # every variable it writes; one file written by one task needs none
-        with _IO_LOCK, dask.config.set(scheduler="synchronous"):
-            _write_outcome(spec, trials_dir, record, {"result.nc": result.dataset.to_netcdf,
-                                                      "summary.csv": lambda p: Path(p).write_text(summary)})
+        with _NETCDF_LOCK, dask.config.set(scheduler="synchronous"):
+            write_outcome(spec.trial, trials_dir, record, {"result.nc": result.dataset.to_netcdf,
+                                                           "summary.csv": lambda p: Path(p).write_text(summary)})
         return record
     except Exception as exc:            # one trial's failure is recorded; the batch goes on
         record["seconds"] = time.perf_counter() - start
-        return _failure(spec, trials_dir, record, exc, traceback.format_exc())
+        return write_failure(spec.trial, trials_dir, record, exc, traceback.format_exc())
 
 
 # --- the batch -------------------------------------------------------------------------------------
@@ -597,47 +551,7 @@ def fingerprint(spec: TrialSpec, settings: RunSettings) -> str:
     return hashlib.sha256(json.dumps(content, sort_keys=True, default=repr).encode()).hexdigest()
 
 
-def _previous(trials_dir: Path, trial: str) -> dict[str, Any] | None:
-    """trial.json of an earlier run, or None when there is none (or it is unreadable)."""
-    try:
-        return json.loads((trials_dir / trial / "trial.json").read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _complete(trials_dir: Path, trial: str) -> bool:
-    d = trials_dir / trial
-    return (d / "result.nc").is_file() and (d / "summary.csv").is_file()
-
-
-def _clean(trials_dir: Path) -> None:
-    """Remove the temporary directories a killed run left (only under the batch lock)."""
-    if not trials_dir.is_dir():
-        return
-    for p in trials_dir.iterdir():
-        if p.name.startswith(".") and (".tmp-" in p.name or ".old-" in p.name):
-            shutil.rmtree(p, ignore_errors=True)
-
-
-@contextlib.contextmanager
-def _locked(out_dir: Path):
-    """Hold an exclusive lock on ``out_dir`` (two batches writing one directory would undo each other)."""
-    import fcntl
-
-    fd = os.open(out_dir / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise InvalidInputError("out_dir", f"another cspine batch is writing to {out_dir}") from None
-        yield
-    finally:
-        os.close(fd)
-
-
-def _status_frame(manifest: Manifest, records: Mapping[str, dict[str, Any]]):
-    import pandas as pd
-
+def _status_frame(manifest: Manifest, records: Mapping[str, dict[str, Any]]) -> pd.DataFrame:
     rows = []
     for spec in manifest:
         r = records.get(spec.trial, {"status": "pending"})
@@ -645,11 +559,6 @@ def _status_frame(manifest: Manifest, records: Mapping[str, dict[str, Any]]):
                      "seconds": round(r.get("seconds", float("nan")), 3),
                      "solved_fraction": r.get("solved_fraction", float("nan"))})
     return pd.DataFrame(rows, columns=list(STATUS_COLUMNS))
-
-
-def _write_frame(path: Path, frame) -> None:
-    text = frame.to_csv(index=False, na_rep="NaN", lineterminator="\n")
-    write_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def _typed(values: Sequence[str]) -> list:
@@ -662,9 +571,7 @@ def _typed(values: Sequence[str]) -> list:
     return [v if v else None for v in values]
 
 
-def _combined_summary(manifest: Manifest, trials_dir: Path, records: Mapping[str, dict[str, Any]]):
-    import pandas as pd
-
+def _combined_summary(manifest: Manifest, trials_dir: Path, records: Mapping[str, dict[str, Any]]) -> pd.DataFrame:
     parts = []
     for spec in manifest:
         r = records.get(spec.trial)
@@ -687,8 +594,8 @@ def _combined_summary(manifest: Manifest, trials_dir: Path, records: Mapping[str
 
 def _pending_reason(spec: TrialSpec, trials_dir: Path, digest: str, force: bool) -> str | None:
     """Why a trial must run ("new", "failed", "changed", "forced"), or None when it is done."""
-    previous = _previous(trials_dir, spec.trial)
-    if previous is None or (previous.get("status") == "done" and not _complete(trials_dir, spec.trial)):
+    previous = previous_record(trials_dir, spec.trial)
+    if previous is None or (previous.get("status") == "done" and not is_complete(trials_dir, spec.trial)):
         return "new"
     if previous.get("status") != "done":
         return "failed"
@@ -723,9 +630,6 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     Returns a :class:`BatchResult`.  Raises InvalidInputError for a bad manifest or argument,
     before anything runs; a trial's own failure is recorded and the others go on.
     """
-    from ..emg.processing import validate_undriven
-    from ..solve.optimization import SOLVERS
-
     started = time.perf_counter()
     if solver not in SOLVERS:
         raise InvalidInputError("solver", f"unknown solver {solver!r}; known: {', '.join(SOLVERS)}")
@@ -758,7 +662,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
         # a scheduler is reached before anything is written: a wrong address leaves no trace
         client = stack.enter_context(_connect(scheduler)) if isinstance(scheduler, str) else scheduler
         out.mkdir(parents=True, exist_ok=True)
-        stack.enter_context(_locked(out))
+        stack.enter_context(locked(out))
         records, status, summary = _run_locked(manifest, out, settings, workers, client, threads_per_worker, force,
                                                progress, on_start)
     by = {k: [t for t in status["trial"][status["status"] == k]] for k in ("done", "failed", "skipped")}
@@ -771,7 +675,7 @@ def _run_locked(manifest: Manifest, out: Path, settings: RunSettings, workers: i
                 threads_per_worker: int, force: bool, progress: bool, on_start: Callable | None):
     """run_batch once it holds the lock on ``out``: plan, run, write batch.csv and summary.csv."""
     trials_dir = out / TRIALS_DIR
-    _clean(trials_dir)
+    remove_temporary(trials_dir)
     run_id = uuid.uuid4().hex
     records: dict[str, dict[str, Any]] = {}
     pending: list[tuple[TrialSpec, str]] = []
@@ -780,7 +684,7 @@ def _run_locked(manifest: Manifest, out: Path, settings: RunSettings, workers: i
         digest = fingerprint(spec, settings)
         reason = _pending_reason(spec, trials_dir, digest, force)
         if reason is None:
-            previous = _previous(trials_dir, spec.trial) or {}
+            previous = previous_record(trials_dir, spec.trial) or {}
             records[spec.trial] = {**previous, "status": "skipped", "seconds": float("nan")}
             counts["skipped"] += 1
         else:
@@ -788,15 +692,14 @@ def _run_locked(manifest: Manifest, out: Path, settings: RunSettings, workers: i
             counts[reason] += 1
     if on_start is not None:
         on_start(counts)
-    _write_frame(out / "batch.csv", _status_frame(manifest, records))
+    write_frame(out / "batch.csv", _status_frame(manifest, records))
     bar = None
     if progress and pending:
-        from tqdm import tqdm
         bar = tqdm(total=len(pending), desc="cspine batch", unit="trial")
 
     def finished(record: dict[str, Any]) -> None:
         records[record["trial"]] = record
-        _write_frame(out / "batch.csv", _status_frame(manifest, records))
+        write_frame(out / "batch.csv", _status_frame(manifest, records))
         if bar is not None:
             failed = sum(r["status"] == "failed" for r in records.values())
             bar.set_postfix_str(f"{failed} failed" if failed else "", refresh=False)
@@ -821,8 +724,8 @@ def _run_locked(manifest: Manifest, out: Path, settings: RunSettings, workers: i
             bar.close()
     status = _status_frame(manifest, records)
     summary = _combined_summary(manifest, trials_dir, records)
-    _write_frame(out / "summary.csv", summary)
-    _write_frame(out / "batch.csv", status)
+    write_frame(out / "summary.csv", summary)
+    write_frame(out / "batch.csv", status)
     return records, status, summary
 
 
@@ -831,10 +734,8 @@ CONNECT_TIMEOUT_S = 10
 
 
 @contextlib.contextmanager
-def _connect(address: str):
+def _connect(address: str) -> Iterator[Client]:
     """A ``distributed.Client`` of the scheduler at ``address``, closed on exit."""
-    from distributed import Client
-
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT_S)
     except (OSError, ValueError, TypeError) as exc:
@@ -844,7 +745,7 @@ def _connect(address: str):
 
 
 @contextlib.contextmanager
-def local_client(workers: int, threads_per_worker: int = 1):
+def local_client(workers: int, threads_per_worker: int = 1) -> Iterator[Client]:
     """A ``distributed`` LocalCluster of ``workers`` processes set up for the pipeline, and its client.
 
     BLAS and OpenMP run on one thread per worker.  Dask's default MALLOC_TRIM_THRESHOLD_ for its
@@ -852,9 +753,6 @@ def local_client(workers: int, threads_per_worker: int = 1):
     128 KiB (a frame's 638 × 48 Jacobian is 245 KiB) is mapped and unmapped afresh, which makes
     run_trial 1.3-1.5x slower.  Both close on exit.
     """
-    import dask
-    from distributed import Client, LocalCluster
-
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         with LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker, processes=True,
                           dashboard_address=None, env=dict(ONE_THREAD_ENV)) as cluster, Client(cluster) as client:
@@ -863,18 +761,16 @@ def local_client(workers: int, threads_per_worker: int = 1):
 
 def _lost(spec: TrialSpec, out: Path, exc: Exception) -> dict[str, Any]:
     """The record of a trial whose task raised instead of returning (its worker died): written if possible."""
-    record = {"trial": spec.trial, "status": "failed", "error": _one_line(exc), "seconds": float("nan"),
+    record = {"trial": spec.trial, "status": "failed", "error": one_line(exc), "seconds": float("nan"),
               "solved_fraction": float("nan"), "fingerprint": ""}
     with contextlib.suppress(OSError):
-        record = _failure(spec, out / TRIALS_DIR, record, exc, "".join(traceback.format_exception(exc)))
+        record = write_failure(spec.trial, out / TRIALS_DIR, record, exc, "".join(traceback.format_exception(exc)))
     return record
 
 
 def _run_on_dask(client, pending: Sequence[tuple[TrialSpec, str]], out: Path, settings: RunSettings, run_id: str,
                  finished: Callable[[dict[str, Any]], None]) -> None:
     """Submit one task per trial and hand each outcome to ``finished`` as it completes."""
-    from distributed import as_completed
-
     futures = {client.submit(run_one, spec, str(out), settings, digest, run_id,
                              key=f"cspine-trial-{spec.trial}-{run_id[:8]}", pure=False): spec
                for spec, digest in pending}
@@ -891,4 +787,4 @@ def _run_on_dask(client, pending: Sequence[tuple[TrialSpec, str]], out: Path, se
 
 
 __all__ = ["BatchResult", "MANIFEST_COLUMNS", "Manifest", "RunSettings", "TrialSpec", "fingerprint", "local_client",
-           "read_manifest", "read_trial", "run_batch", "run_one", "warm_up"]
+           "read_manifest", "read_trial", "run_batch", "run_one", "subject", "warm_up"]

@@ -14,9 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from .batch import ONE_THREAD_ENV
+from ..anatomy.anatomy import Anatomy
+from ..emg.processing import EmgRecording
 from ..exceptions import InvalidInputError
+from ..io.readers import THESIS_EMG_RATE_HZ, thesis_emg_channels
+from ..io.trial import Trial
+from ..model.neck import NeckModel
+from ..pipeline import NeckEvaluator, run_trial
 
+#: Environment that pins BLAS and OpenMP to one thread (read when the libraries load): the
+#: benchmark's and the batch workers'.
+ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Bench: undriven muscles at 2 % MVE, so that every frame of the synthetic trial is solved (with
 #: the thesis's passive rule the upper levels miss the balance by a few mN·m: every frame would
 #: then time the infeasible path instead).
@@ -25,17 +33,13 @@ BENCH_UNDRIVEN = ("constant", 0.02)
 BENCH_REFERENCE_FRAMES = 6
 
 
-def bench_trial(n_frames: int, rate_hz: float = 50.0):
+def bench_trial(n_frames: int, rate_hz: float = 50.0) -> Trial:
     """A synthetic trial: a slow head movement with normalised EMG on the ten thesis channels.
 
     Flexion ±20° at 0.2 Hz, lateral bending ±8° at 0.13 Hz, axial rotation ±25° at 0.1 Hz (well
     inside the ranges of motion); each channel's activation 2-18 % MVE, the extensors (CES, SPL,
     UT, LS) rising with flexion and the flexors (SCM) with extension, at 1500 Hz.
     """
-    from ..emg.processing import EmgRecording
-    from ..io.readers import THESIS_EMG_RATE_HZ, thesis_emg_channels
-    from ..io.trial import Trial
-
     t = np.arange(n_frames) / rate_hz
     angles = np.column_stack([20 * np.sin(2 * np.pi * 0.2 * t), 8 * np.sin(2 * np.pi * 0.13 * t),
                               25 * np.sin(2 * np.pi * 0.1 * t)])
@@ -52,19 +56,15 @@ def bench_trial(n_frames: int, rate_hz: float = 50.0):
 
 
 def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES, solver: str = "emg_assisted",
-              undriven: tuple[str, float] = BENCH_UNDRIVEN, model=None) -> dict[str, Any]:
+              undriven: tuple[str, float] = BENCH_UNDRIVEN, model: NeckModel | None = None) -> dict[str, Any]:
     """Time run_trial, fast path and reference path, on :func:`bench_trial` (call it on one core).
 
     The fast path runs ``frames`` frames after an untimed warm-up (imports, first ProxSuite
     set-up); the reference (``reference=True``: finite-difference Jacobians, scipy's solver)
     runs ``reference_frames`` frames, and the fast path runs those too, to compare the gains.
     Per-trial work (kinematics, RNEA, EMG) is inside the timings; building the model and its
-    anatomy is not.
+    anatomy is not.  The two evaluators share the anatomy, each with its own workspaces.
     """
-    from ..anatomy.anatomy import Anatomy
-    from ..model.neck import NeckModel
-    from ..pipeline import NeckEvaluator, run_trial
-
     for option, n in (("--frames", frames), ("--reference-frames", reference_frames)):
         if n < 6:
             raise InvalidInputError(option, f"the rates need at least 6 frames, got {n}")

@@ -76,6 +76,7 @@ class BoneClearance:
             mesh.apply_scale(1.0 / _M_PER_MM)
             self.bones[seg] = (jid, bvh, mesh)
         self._names = anatomy.paths.names
+        self.path_data = anatomy.paths.create_data()
         ps = anatomy.paths
         self._seg_index = np.arange(len(ps.seg_a)) - ps.seg_start[ps.seg_path]
 
@@ -86,7 +87,7 @@ class BoneClearance:
     def crossings(self, q: np.ndarray, end_margin_m: float = 2e-3) -> list[Crossing]:
         """Path segments that pass through a bone in posture q (segments shorter than 2 margins skipped)."""
         ps = self.anatomy.paths
-        p = ps.evaluate(q).points_world_m
+        p = ps.evaluate(self.path_data, q).points_world_m
         poses = self._placements(q)
         request, out = coal.CollisionRequest(), []
         for s, (a, b) in enumerate(zip(ps.seg_a, ps.seg_b)):
@@ -107,7 +108,7 @@ class BoneClearance:
     def embedded_points(self, q: np.ndarray, depth_m: float = 1e-3) -> list[EmbeddedPoint]:
         """Path points more than ``depth_m`` inside a bone in posture q."""
         ps = self.anatomy.paths
-        p = ps.evaluate(q).points_world_m
+        p = ps.evaluate(self.path_data, q).points_world_m
         poses = self._placements(q)
         owners: dict[int, tuple[str, int]] = {}
         for s in range(len(ps.seg_a)):
