@@ -281,7 +281,8 @@ def data_dir(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name, damage", [
-    *((name, "missing") for name in ("muscles.yaml", "ligaments.yaml", "landmarks.yaml", "discs.yaml", "segments.yaml")),
+    *((name, "missing") for name in ("muscles.yaml", "ligaments.yaml", "landmarks.yaml", "discs.yaml",
+                                     "segments.yaml")),
     # landmarks.yaml, empty or missing, used to become an empty table
     ("landmarks.yaml", "empty"), ("landmarks.yaml", "not YAML"), ("landmarks.yaml", "unreadable")])
 def test_a_missing_or_broken_data_file_stops_the_build_naming_it(data_dir, neck, name, damage):

@@ -33,7 +33,8 @@ def test_paths_on_a_ur5_match_finite_differences(seed):
     np.testing.assert_allclose(state.length_m, ps.lengths(data, q), atol=1e-15)
     # Lengthening velocity equals the time derivative of the length along q + t v.
     h = 1e-6
-    fd_v = (ps.lengths(data, pin.integrate(model, q, h * v)) - ps.lengths(data, pin.integrate(model, q, -h * v))) / (2 * h)
+    fd_v = (ps.lengths(data, pin.integrate(model, q, h * v))
+            - ps.lengths(data, pin.integrate(model, q, -h * v))) / (2 * h)
     np.testing.assert_allclose(state.velocity_m_s, fd_v, atol=1e-6)
     # Points are Pinocchio frames too.
     d = model.createData()

@@ -151,7 +151,8 @@ class Anatomy:
         neck: the NeckModel.
         model: a copy of ``neck.model`` with a frame for every path point.
         muscles, ligaments: element tables; muscle elements come first in ``paths``.
-        paths: one PathSet over all elements (muscles then ligaments).
+        paths: one PathSet over all elements (muscles then ligaments): a description, shared;
+            evaluate it in a workspace of your own (``paths.create_data()``).
         rest_length_m: neutral lengths of all elements (muscle rest length, ligament ℓ/1.05).
         discs: DiscLaw; disc_levels: the levels with a disc; disc_index: their rotary q indices.
         hill: Hill parameters (Table 3.6).
