@@ -68,7 +68,6 @@ class PathState:
         return self.points_grouped_m[:, self.point_order].T
 
 
-
 class PathData:
     """The workspace of one :class:`PathSet` (:meth:`PathSet.create_data`), as ``pin.Data`` is a model's.
 
