@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 
 from cspine_pin import NeckModel
-from cspine_pin.study.demo import (SUMMARY_COLUMNS, ap_shear_profile, describe_shortfall, findings, level_profile_ratios,
+from cspine_pin.study.demo import (DEMO_COLUMNS, ap_shear_profile, describe_shortfall, findings, level_profile_ratios,
                              report, run_demo)
 
 LEVELS = list(NeckModel.build().levels)
@@ -26,7 +26,7 @@ def demo(tmp_path_factory):
 def test_the_quick_demo_writes_its_outputs(demo):
     out = demo.out_dir
     summary = pd.read_csv(out / "summary.csv")
-    assert tuple(summary.columns) == SUMMARY_COLUMNS
+    assert tuple(summary.columns) == DEMO_COLUMNS
     assert sorted(summary["posture"].unique()) == ["flex45", "neutral"]
     assert sorted(summary["helmet"].unique()) == ["hCW_NVG", "hNVG", "hOnly", "none"]
     assert len(summary) == 8 * len(LEVELS) and not summary.isna().any().any()

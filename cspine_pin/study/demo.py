@@ -52,7 +52,7 @@ QUICK_REPETITIONS = 1
 #: The undriven rule of the demo: a constant activation of the muscles no electrode drives.
 UNDRIVEN: dict[str, Any] = {"undriven": "constant", "undriven_value": 0.02}
 #: Columns of the demo's summary.csv.
-SUMMARY_COLUMNS: tuple[str, ...] = ("trial", "posture", "helmet", "level", "compression_N", "ap_shear_N",
+DEMO_COLUMNS: tuple[str, ...] = ("trial", "posture", "helmet", "level", "compression_N", "ap_shear_N",
                                     "ml_shear_N")
 #: A posture the synthetic subject "holds" when its known solution balances this fraction of the hold.
 HELD_FRACTION = 0.95
@@ -74,7 +74,7 @@ class DemoResult:
     """What :func:`run_demo` made: the summary table, the findings and where everything is."""
 
     out_dir: Path
-    summary: Any                          # pandas DataFrame, SUMMARY_COLUMNS
+    summary: Any                          # pandas DataFrame, DEMO_COLUMNS
     findings: list[Finding]
     figures: list[Path]
     failed: list[str]
@@ -345,7 +345,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
         options = {"workers": 0} if client is None else {"scheduler": client}
         batch = run_batch(manifest, out / "batch", progress=progress, **options, **UNDRIVEN)
     combined = pd.read_csv(out / "batch" / "summary.csv")
-    summary = combined[list(SUMMARY_COLUMNS)].copy()
+    summary = combined[list(DEMO_COLUMNS)].copy()
     write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))
     from ..model.neck import NeckModel
     levels = NeckModel.build().levels
