@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from cspine_pin import LEVELS, ModelBuildError
+from cspine_pin import LEVELS
+from cspine_pin.exceptions import ModelBuildError
 from cspine_pin import resources
 from cspine_pin.anatomy.anatomy import Anatomy, capacity_Nm, landmarks_mm, muscle_summary
 from cspine_pin.cli import main

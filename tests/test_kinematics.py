@@ -5,7 +5,9 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from cspine_pin import InvalidInputError, OutOfRangeOfMotionError, posture_from_rotations, rotation_from_angles
+from cspine_pin import InvalidInputError
+from cspine_pin.exceptions import OutOfRangeOfMotionError
+from cspine_pin.model.kinematics import posture_from_rotations, rotation_from_angles
 from cspine_pin.model import kinematics as K
 from cspine_pin.signals import lowpass
 

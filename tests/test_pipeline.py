@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cspine_pin import EmgRecording, Trial
+from cspine_pin import Trial
+from cspine_pin.emg import EmgRecording
 
 from cspine_pin.solve import optimization as opt
 from cspine_pin.model.dynamics import InverseDynamics

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from cspine_pin import InvalidInputError, rotation_from_angles
+from cspine_pin import InvalidInputError
+from cspine_pin.model.kinematics import rotation_from_angles
 from cspine_pin.io import trial as T
 from cspine_pin.emg import EmgMap, EmgRecording
 
