@@ -154,9 +154,7 @@ class EmgRecording:
         return self.units in NORMALISED_UNITS
 
     def __getitem__(self, channel: str) -> np.ndarray:
-        if channel not in self.channels:
-            raise InvalidInputError("channel", f"no channel {channel!r}; channels: {', '.join(self.channels)}")
-        return self.samples[:, self.channels.index(channel)]
+        return _column(self.samples, self.channels, channel)
 
     def __repr__(self) -> str:
         excl = f", excluded {', '.join(self.excluded)}" if self.excluded else ""
@@ -164,6 +162,13 @@ class EmgRecording:
         return (f"EmgRecording({src}{len(self.channels)} channels ({', '.join(self.channels)}) at {self.rate_hz:g} Hz, "
                 f"{self.n_samples} samples ({self.n_samples / self.rate_hz:.2f} s from {self.start_s:g} s), "
                 f"{self.units}{excl})")
+
+
+def _column(values: np.ndarray, channels: tuple[str, ...], channel: str) -> np.ndarray:
+    """The column of ``values`` that holds ``channel``."""
+    if channel not in channels:
+        raise InvalidInputError("channel", f"no channel {channel!r}; channels: {', '.join(channels)}")
+    return values[:, channels.index(channel)]
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -197,9 +202,7 @@ class ChannelActivation:
         object.__setattr__(self, "channels", channels)
 
     def __getitem__(self, channel: str) -> np.ndarray:
-        if channel not in self.channels:
-            raise InvalidInputError("channel", f"no channel {channel!r}; channels: {', '.join(self.channels)}")
-        return self.activation[:, self.channels.index(channel)]
+        return _column(self.activation, self.channels, channel)
 
     def __repr__(self) -> str:
         excl = f", excluded {', '.join(self.excluded)}" if self.excluded else ""
