@@ -33,15 +33,23 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+import pandas as pd
+from distributed import as_completed
+from matplotlib.figure import Figure
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
 from ..files import write_atomically
 from ..io.manifest import write_manifest
+from ..names import HELMETS, LEVELS
+from .batch import local_client, run_batch
 from .synthetic import SyntheticSubject, write
 
 #: The thesis's protocol (§4.2.1) and the subset of ``--quick``.
@@ -96,7 +104,7 @@ class DemoResult:
         s = self.summary
         sel = s[s["level"] == level]
         out = sel.pivot_table(index="posture", columns="helmet", values="compression_N", aggfunc="median")
-        helmets = [h for h in ("none", "hOnly", "hNVG", "hCW_NVG") if h in out.columns]
+        helmets = [h for h in HELMETS if h in out.columns]
         postures = [p for p in FULL_POSTURES if p in out.index]
         return out.loc[postures, helmets]
 
@@ -111,7 +119,6 @@ def _median_by(summary, posture: str, helmet: str | None = None, column: str = "
 
 def ap_shear_profile(summary, levels: Sequence[str], postures: Sequence[str] = ("neutral", "flex45")):
     """Median AP shear (N, + anterior) by level, no helmet: postures × levels (thesis §5.3.1, Figure 5.2)."""
-    import pandas as pd
 
     medians = {p: _median_by(summary, p, "none", "ap_shear_N") for p in postures}
     return pd.DataFrame({p: m.reindex(list(levels)) for p, m in medians.items() if not m.empty}).T
@@ -169,7 +176,7 @@ def findings(summary, levels: Sequence[str], exclude: Sequence[str] = ()) -> lis
         out.append(Finding("45° flexion about doubles compression", all(1.5 <= r <= 3.0 for r in ratios.values()),
                            ", ".join(f"{k} ×{r:.2f}" for k, r in ratios.items())))
     claim = f"helmets raise {HELMET_LEVEL} compression; the counterweight does not bring it back down"
-    helmets = ("none", "hOnly", "hNVG", "hCW_NVG")
+    helmets = HELMETS
     sel = summary[(summary["level"] == HELMET_LEVEL) & ~summary["posture"].isin(list(exclude))]
     table = sel.pivot_table(index="posture", columns="helmet", values="compression_N", aggfunc="median")
     if table.empty or not set(helmets) <= set(table.columns) or table[list(helmets)].isna().any().any():
@@ -192,12 +199,6 @@ def findings(summary, levels: Sequence[str], exclude: Sequence[str] = ()) -> lis
 def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str] = ()) -> list[Path]:
     """Compression and AP shear by level (each posture, no helmet); C5-C6 compression, AP and ML
     shear by posture and helmet."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:                                   # the figures need matplotlib
-        return []
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
 
@@ -205,14 +206,14 @@ def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str
         fig.tight_layout()
         paths.append(out_dir / name)
         write_atomically(paths[-1], lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-        plt.close(fig)
 
     # by level, no helmet (Figures 5.1 and 5.2): every posture run; AP shear + anterior
     for column, name, label, title in (
             ("compression_N", "compression_by_level.png", "compression (N)", "Compression by level, no helmet"),
             ("ap_shear_N", "ap_shear_by_level.png", "anteroposterior shear (N, + anterior)",
              "Anteroposterior shear by level, no helmet")):
-        fig, ax = plt.subplots(figsize=(6, 4.5))
+        fig = Figure(figsize=(6, 4.5))
+        ax = fig.subplots()
         for posture in FULL_POSTURES:
             med = _median_by(summary, posture, "none", column)
             if med.empty:
@@ -237,9 +238,10 @@ def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str
                                 ("ap_shear_N", "c5_c6_ap_shear_by_helmet.png", "anteroposterior shear (+ anterior)"),
                                 ("ml_shear_N", "c5_c6_ml_shear_by_helmet.png", "mediolateral shear (+ right)")):
         table = sel.pivot_table(index="posture", columns="helmet", values=column, aggfunc="median")
-        helmets = [h for h in ("none", "hOnly", "hNVG", "hCW_NVG") if h in table.columns]
+        helmets = [h for h in HELMETS if h in table.columns]
         postures = [p for p in FULL_POSTURES if p in table.index]
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig = Figure(figsize=(7, 4.5))
+        ax = fig.subplots()
         width = 0.8 / max(len(helmets), 1)
         for k, h in enumerate(helmets):
             ax.bar(np.arange(len(postures)) + (k - (len(helmets) - 1) / 2) * width, table.loc[postures, h].values,
@@ -257,20 +259,27 @@ def _figures(summary, levels: Sequence[str], out_dir: Path, beyond: Sequence[str
     return paths
 
 
-_SUBJECTS: dict[int, SyntheticSubject] = {}   # this process's synthetic subjects, by seed
-_WRITTEN: dict[tuple[str, str], Path] = {}   # the MVE files this process has written
+@dataclasses.dataclass
+class _TrialMaker:
+    """A worker's synthetic subject and the MVE files it has written to one data directory."""
+
+    subject: SyntheticSubject
+    written: dict[tuple[str, str], Path] = dataclasses.field(default_factory=dict)
+
+
+@functools.lru_cache(maxsize=4)
+def _maker(seed: int, data_dir: str) -> _TrialMaker:
+    # one per worker process and seed: building the subject's models takes seconds, a trial less
+    return _TrialMaker(SyntheticSubject(seed=seed))
 
 
 def _make_trial(seed: int, posture: str, helmet: str, repetition: int, hold_s: float, data_dir: str):
     """One synthetic trial written to ``data_dir``: (its manifest rows, posture, fraction of the hold
     whose known solution balances the moments).  Runs on a worker or here."""
-    from threadpoolctl import threadpool_limits
-
-    if seed not in _SUBJECTS:
-        _SUBJECTS[seed] = SyntheticSubject(seed=seed)
+    maker = _maker(seed, data_dir)
     with threadpool_limits(limits=1):
-        st = _SUBJECTS[seed].trial(posture, helmet, repetition, hold_s=hold_s)
-        specs = write(data_dir, [st], format="c3d", manifests=False, written=_WRITTEN)
+        st = maker.subject.trial(posture, helmet, repetition, hold_s=hold_s)
+        specs = write(data_dir, [st], format="c3d", manifests=False, written=maker.written)
     return specs, st.posture, float(np.mean(st.solution_status[st.hold_frames] == "solved"))
 
 
@@ -278,7 +287,6 @@ def _map(client, fn: Callable, specs: list[tuple], progress: bool, what: str) ->
     """``fn(*spec)`` for every spec, on the client's workers (or here without one), in order."""
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=len(specs), desc=what, unit="trial", leave=False)
     try:
         if client is None:
@@ -288,8 +296,6 @@ def _map(client, fn: Callable, specs: list[tuple], progress: bool, what: str) ->
                 if bar is not None:
                     bar.update()
             return out
-        from distributed import as_completed
-
         futures = client.map(fn, *zip(*specs), pure=False)
         for _ in as_completed(futures):
             if bar is not None:
@@ -312,9 +318,6 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
         hold_s: the hold at each target (15 s in §4.2.1; shorter for tests).
         progress: progress bars; log: called with one line per step.
     """
-    import pandas as pd
-
-    from .batch import local_client, run_batch
 
     started = time.perf_counter()
     out = Path(out_dir)
@@ -322,7 +325,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     postures = QUICK_POSTURES if quick else FULL_POSTURES
     repetitions = QUICK_REPETITIONS if quick else FULL_REPETITIONS
     subject = SyntheticSubject(seed=seed)
-    helmets = ("none", "hOnly", "hNVG", "hCW_NVG")
+    helmets = HELMETS
     n_trials = len(postures) * len(helmets) * repetitions
     log(f"synthetic subject {subject.name} (seed {seed}): {n_trials} trials "
         f"({len(postures)} postures × {len(helmets)} helmets × {repetitions}) → {out / 'data'}")
@@ -347,8 +350,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     combined = pd.read_csv(out / "batch" / "summary.csv")
     summary = combined[list(DEMO_COLUMNS)].copy()
     write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))
-    from ..model.neck import NeckModel
-    levels = NeckModel.build().levels
+    levels = LEVELS
     figs = _figures(summary, levels, out / "figures", beyond)
     result = DemoResult(out, summary, findings(summary, levels, exclude=beyond), figs, list(batch.failed),
                         list(batch.unsolved), time.perf_counter() - started, beyond,
@@ -400,10 +402,7 @@ def report(result: DemoResult) -> str:
         lines.append(f"trials with unsolved frames (their loads NaN there): {', '.join(result.unsolved)}")
     lines.append("")
     lines.append(f"summary: {result.out_dir / 'summary.csv'}; per-trial NetCDF: {result.out_dir / 'batch' / 'trials'}")
-    if result.figures:
-        lines.append("figures: " + ", ".join(str(p) for p in result.figures))
-    else:
-        lines.append("figures: none (install matplotlib for them)")
+    lines.append("figures: " + ", ".join(str(p) for p in result.figures))
     lines.append(f"{len(result.summary['trial'].unique())} trials in {result.seconds:.0f} s")
     return "\n".join(lines)
 
