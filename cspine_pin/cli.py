@@ -19,6 +19,7 @@ from .study.batch import ONE_THREAD_ENV
 from .study.benchmark import BENCH_REFERENCE_FRAMES, benchmark, one_thread
 from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
+from .solve.optimization import SOLVERS
 
 SUMMARY_COLUMNS = ("level", "compression_N", "ap_shear_N", "ml_shear_N", "solved_fraction")
 class UsageError(CspinePinError):
@@ -116,7 +117,7 @@ def read_run_trial(args: argparse.Namespace):
                    angles_rate=args.angles_rate, angles_columns=args.angles_columns, emg_rate=args.emg_rate,
                    emg_channels=args.emg_channels, emg_units=args.emg_units, exclude_channels=args.exclude_channel,
                    helmet=args.helmet, percentile=args.percentile, sex=args.sex,
-                   emg_required=not args.solver.startswith("static_optimization"))
+                   emg_required=SOLVERS[args.solver].needs_emg)
     try:
         return read_trial_files(**options)
     except InvalidInputError as exc:

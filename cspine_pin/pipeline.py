@@ -32,8 +32,12 @@ from .model.dynamics import InverseDynamics
 from .model.neck import NeckModel
 from .anatomy.paths import finite_difference_jacobian
 from .anatomy.tissues import muscle_force_N
+from .exceptions import InvalidInputError
+from .solve.optimization import Solver, solver_spec
 
 COMPONENTS: tuple[str, ...] = ("compression", "ap_shear", "ml_shear")
+#: How NeckEvaluator computes the paths' Jacobians ∂ℓ/∂q.
+JACOBIANS: tuple[str, ...] = ("analytic", "finite_difference")
 
 
 @dataclasses.dataclass
@@ -62,6 +66,11 @@ class FrameProblem:
         """Total EMG-predicted muscle force (active + passive), N."""
         return self.force_active_N + self.force_passive_N
 
+    def __getitem__(self, i: int) -> FrameProblem:
+        """Frame i of a batch (:meth:`NeckEvaluator.frames`); f_max_N has no frame axis."""
+        return FrameProblem(**{f.name: getattr(self, f.name) if f.name == "f_max_N" else getattr(self, f.name)[i]
+                               for f in dataclasses.fields(self)})
+
 
 class NeckEvaluator:
     """Per-frame physics of one subject; the workspaces (Pinocchio data, paths) live here.
@@ -70,11 +79,15 @@ class NeckEvaluator:
         model: the subject's NeckModel.
         anatomy: its Anatomy (built if not given); ``muscles=False`` / ``ligaments=False`` drop
             the tissues (e.g. to check that gravity alone gives RNEA's joint forces).
+        jacobian: "analytic" (``PathSet.evaluate_batch``) or "finite_difference", the thesis's
+            tendon excursions by perturbing every DOF (eq 3.26-3.27), for its reference method.
     """
 
     def __init__(self, model: NeckModel, anatomy: Anatomy | None = None, *, muscles: bool = True,
-                 ligaments: bool = True, discs: bool = True, reference: bool = False) -> None:
-        self.reference = reference
+                 ligaments: bool = True, discs: bool = True, jacobian: str = "analytic") -> None:
+        if jacobian not in JACOBIANS:
+            raise InvalidInputError("jacobian", f"one of {', '.join(JACOBIANS)}, got {jacobian!r}")
+        self.jacobian = jacobian
         self.neck = model
         self.anatomy = anatomy or Anatomy(model)
         self.dynamics = InverseDynamics(model)
@@ -97,53 +110,23 @@ class NeckEvaluator:
         return np.asarray(activation)[:, idx]
 
     def frame(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, activation: np.ndarray) -> FrameProblem:
-        """The frame's moment-balance problem (steps 1-4 of the module docstring).
+        """The frame's moment-balance problem (steps 1-4 of the module docstring): :meth:`frames` of one.
 
         Args:
             q, v: (48,) posture and rates; tau: (48,) RNEA generalized forces of the frame;
             activation: (E_m,) element activations in [0, 1].
         """
-        a = self.anatomy
-        st = a.paths.evaluate(q, v)
-        jac = st.jacobian
-        if self.reference:
-            # The thesis's method: tendon excursion by perturbing every DOF (eq 3.26-3.27).
-            jac = finite_difference_jacobian(a.paths, q)
-            st.velocity_m_s = jac @ v
-        tau_tissue = np.zeros_like(tau)
-        if self.use_ligaments and self.n_l:
-            jl = jac[self.l_slice]
-            f_l = a.ligaments.law.force_N(st.length_m[self.l_slice])
-            tau_tissue -= jl.T @ f_l
-            lig_trans = jl[:, self.trans].T @ f_l
-        else:
-            f_l = np.zeros(a.n_ligament_elements)
-            lig_trans = np.zeros(len(self.trans))
-        disc = a.disc_moments_Nm(q) if self.use_discs else np.zeros((len(a.disc_levels), 3))
-        if self.use_discs:
-            tau_tissue[a.disc_index.ravel()] += disc.ravel()
-        b = tau[self.rot] - tau_tissue[self.rot]
-        if self.use_muscles and self.n_m:
-            jm = jac[self.m_slice]
-            act, pas = muscle_force_N(activation, st.length_m[self.m_slice], st.velocity_m_s[self.m_slice],
-                                      self.rest_m, self.f_max, a.hill)
-            A = -jm[:, self.rot].T
-            P = jm[:, self.trans]
-        else:
-            act = pas = np.zeros(0)
-            A = np.zeros((len(self.rot), 0))
-            P = np.zeros((0, len(self.trans)))
-        return FrameProblem(A, b, act, pas, self.f_max[: len(act)], f_l, disc, tau, P, lig_trans)
+        return self.frames(q[None], v[None], tau[None], np.asarray(activation)[None])[0]
 
     def frames(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, activation: np.ndarray) -> FrameProblem:
-        """:meth:`frame` for N frames at once: every array gains a leading frame axis.
+        """The moment-balance problems of N frames (arrays of :meth:`frame` with a leading frame axis).
 
         The paths are evaluated frame by frame (one kinematics pass each); the tissue laws, the
         assembly of A and b and the translational parts are vectorised over the frames.
         """
         a = self.anatomy
         n = len(q)
-        if self.reference:
+        if self.jacobian == "finite_difference":
             # the thesis's method: finite-difference tendon excursions, frame by frame
             jac = np.stack([finite_difference_jacobian(a.paths, qi) for qi in q])
             length = np.stack([a.paths.lengths(qi) for qi in q])
@@ -258,7 +241,7 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
               exact: bool = False, cutoff_hz: float | None = 6.0, activation_model: str = "winter",
               exclude_channels: Sequence[str] = (), undriven: str | None = None, undriven_value: float | None = None,
               rom_tolerance_deg: float = 2.0, muscles: bool = True, ligaments: bool = True, discs: bool = True,
-              progress: bool = False, evaluator: NeckEvaluator | None = None, reference: bool = False,
+              progress: bool = False, evaluator: NeckEvaluator | None = None, jacobian: str = "analytic",
               **solver_options) -> TrialResult:
     """Compression and shear at every level, frame by frame, for one trial.
 
@@ -267,16 +250,17 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
         trial: a :class:`cspine_pin.io.trial.Trial`; its EMG drives the muscles (without EMG only
             ``static_optimization`` solvers apply).
         solver: a name of ``optimization.SOLVERS``; ``solver_options`` go to it (bounds, soft,
-            gain_active_only, ...).
+            gain_active_only, ...).  The thesis's method, for verification and benchmarks, is
+            ``SOLVERS[solver].reference_name`` (scipy's generic solvers on every frame, cold) with
+            ``jacobian="finite_difference"``.
         exact: refine q so the skull orientation equals the measured one (kinematics).
         cutoff_hz: low-pass cut-off of the kinematics before differentiating (None: no filter).
         activation_model, exclude_channels, undriven, undriven_value: the EMG pipeline's options.
         muscles, ligaments, discs: include these tissues (all by default).
         progress: show a progress bar.
-        evaluator: a NeckEvaluator to reuse (a batch worker builds it once).
-        reference: the thesis's method instead of the fast path, for verification and
-            benchmarks: finite-difference tendon-excursion Jacobians and scipy's generic solver
-            (optimization.reference_solve) on every frame, no warm start.
+        evaluator: a NeckEvaluator to reuse (a batch worker builds it once); its ``jacobian`` must
+            be the one asked for.
+        jacobian: see ``NeckEvaluator``.
     """
     from threadpoolctl import threadpool_limits
 
@@ -286,25 +270,22 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
                           activation_model=activation_model, exclude_channels=exclude_channels, undriven=undriven,
                           undriven_value=undriven_value, rom_tolerance_deg=rom_tolerance_deg, muscles=muscles,
                           ligaments=ligaments, discs=discs, progress=progress, evaluator=evaluator,
-                          reference=reference, **solver_options)
+                          jacobian=jacobian, **solver_options)
 
 
 def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None, exact: bool, cutoff_hz: float | None,
                activation_model: str, exclude_channels: Sequence[str], undriven: str | None,
                undriven_value: float | None, rom_tolerance_deg: float, muscles: bool, ligaments: bool, discs: bool,
-               progress: bool, evaluator: NeckEvaluator | None, reference: bool, **solver_options) -> TrialResult:
+               progress: bool, evaluator: NeckEvaluator | None, jacobian: str, **solver_options) -> TrialResult:
     import xarray as xr
 
     from .model.kinematics import posture_from_angles, rates
-    from .exceptions import ConvergenceError
-    from .solve.optimization import Solver, reference_solve
 
-    if evaluator is not None and evaluator.reference != reference:
-        from .exceptions import InvalidInputError
-        raise InvalidInputError("reference", f"reference={reference} but the evaluator was built with "
-                                             f"reference={evaluator.reference}")
+    if evaluator is not None and evaluator.jacobian != jacobian:
+        raise InvalidInputError("jacobian", f"jacobian={jacobian!r} but the evaluator was built with "
+                                            f"jacobian={evaluator.jacobian!r}")
     ev = evaluator or NeckEvaluator(model, anatomy, muscles=muscles, ligaments=ligaments, discs=discs,
-                                    reference=reference)
+                                    jacobian=jacobian)
     anat = ev.anatomy
     n = trial.n_frames
     q_raw = posture_from_angles(model, trial.angles_deg, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
@@ -322,8 +303,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                                      exclude_channels=exclude_channels, groups=groups)
         act = ev.element_activation(ma.muscles, ma.sides, np.clip(ma.activation, 0.0, 1.0))
     else:
-        if n_m and solver.startswith("emg_assisted"):
-            from .exceptions import InvalidInputError
+        if n_m and solver_spec(solver).needs_emg:
             raise InvalidInputError("emg", f"solver {solver} needs EMG; trial {trial.name!r} has none "
                                            "(use static_optimization)")
         act = np.zeros((n, n_m))
@@ -349,30 +329,15 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
             residual = -batch.b_Nm
             out["moment_residual_Nm"][sl] = residual
             status[sl] = np.where(np.abs(residual).max(axis=1) < 1e-6, "solved", "infeasible")
-        elif not reference:
+        else:
             # the chunk's frames together, each warm-started from its neighbours (Solver.solve_batch)
-            res = qp.solve_batch(batch.A_m, batch.b_Nm, emg_force, batch.f_max_N, passive_force_N=batch.force_passive_N)
+            res = qp.solve_batch(batch.A_m, batch.b_Nm, force_N=emg_force, max_force_N=batch.f_max_N,
+                                 passive_force_N=batch.force_passive_N)
             f_m[:] = res.force_N
             status[sl] = res.status
             out["moment_residual_Nm"][sl] = res.moment_residual_Nm
             if res.gain is not None:
                 out["gain"][sl] = res.gain
-        else:
-            for k in range(sl.stop - start):             # the thesis's method: scipy, frame by frame
-                i = start + k
-                try:
-                    res = reference_solve(solver, batch.A_m[k], batch.b_Nm[k], emg_force[k], batch.f_max_N,
-                                          passive_force_N=batch.force_passive_N[k], **solver_options)
-                except ConvergenceError:
-                    # one frame scipy cannot finish is reported as failed; the trial goes on
-                    status[i] = "failed"
-                    f_m[k] = np.nan
-                    continue
-                f_m[k] = res.force_N
-                status[i] = res.status
-                out["moment_residual_Nm"][i] = res.moment_residual_Nm
-                if res.gain is not None:
-                    out["gain"][i] = res.gain
         out["emg_force_N"][sl] = emg_force
         out["gained_force_N"][sl] = f_m
         out["ligament_force_N"][sl] = batch.ligament_force_N

@@ -47,9 +47,10 @@ def problem_sequence(n_frames: int, seed: int = 0) -> list[tuple[np.ndarray, np.
 def time_solver(name: str, frames, **kw) -> tuple[float, float, bool]:
     """(ms per frame, mean iterations, every frame solved), after one untimed frame."""
     solver = opt.Solver(name, **kw)
-    solver.solve(*frames[0])
+    solve = (lambda arm, b, force, f_max: solver.solve(arm, b, force_N=force, max_force_N=f_max))
+    solve(*frames[0])
     start = time.perf_counter()
-    results = [solver.solve(*frame) for frame in frames]
+    results = [solve(*frame) for frame in frames]
     ms = (time.perf_counter() - start) / len(frames) * 1e3
     return ms, float(np.mean([r.iterations for r in results])), all(r.solved for r in results)
 
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     frames = problem_sequence(args.frames)
     out: dict = {"n_rot": N_ROT, "n_muscle": N_MUSCLE, "frames": args.frames, "solvers": {}}
-    for name in opt.SOLVERS:
+    for name in (name for name, spec in opt.SOLVERS.items() if not spec.reference):
         warm_ms, warm_it, warm_ok = time_solver(name, frames)
         prox_ms, prox_it, prox_ok = time_solver(name, frames, active_set_prediction=False)
         cold_ms, cold_it, cold_ok = time_solver(name, frames, warm_start=False)
@@ -72,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
                "all_solved": warm_ok and prox_ok and cold_ok}
         if args.reference_frames > 0:
             start = time.perf_counter()
-            for frame in frames[:args.reference_frames]:
-                opt.reference_solve(name, *frame)
+            for arm, b, force, f_max in frames[:args.reference_frames]:
+                opt.solve(opt.SOLVERS[name].reference_name, arm, b, force_N=force, max_force_N=f_max)
             row["reference_ms_per_frame"] = (time.perf_counter() - start) / args.reference_frames * 1e3
         out["solvers"][name] = row
     if args.json:

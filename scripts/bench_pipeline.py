@@ -65,8 +65,8 @@ def stages(model: NeckModel, frames: int, solver: str, undriven: tuple[str, floa
     for c, batch in zip(chunks, batches):
         for k, i in enumerate(range(c.start, c.stop)):
             start = time.perf_counter()
-            res = qp.solve(batch.A_m[k], batch.b_Nm[k], batch.force_active_N[k] + batch.force_passive_N[k],
-                           batch.f_max_N, passive_force_N=batch.force_passive_N[k])
+            res = qp.solve(batch.A_m[k], batch.b_Nm[k], force_N=batch.force_N[k], max_force_N=batch.f_max_N,
+                           passive_force_N=batch.force_passive_N[k])
             per_frame[i] = time.perf_counter() - start
             forces[i] = res.force_N
             solved += res.solved

@@ -13,12 +13,15 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from cspine_pin.solve import optimization as opt
+from cspine_pin.solve import kernel, optimization as opt
+from cspine_pin.solve.program import SYMMETRIC_GAIN_DEVIATION
 from cspine_pin.exceptions import InvalidInputError
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 KKT = 1e-6
 EMG = ("emg_assisted", "emg_assisted_bounded", "emg_assisted_symmetric")
+#: the solvers of the kernel (their scipy references are entries of SOLVERS too)
+KERNEL = [name for name, spec in opt.SOLVERS.items() if not spec.reference]
 
 # the hand problem: one DOF, two muscles (moment arms m, EMG forces N, maximal forces N)
 ARM = np.array([[0.02, 0.01]])
@@ -43,6 +46,21 @@ def random_problem(seed: int, n_rot: int = 24, n_m: int = 220, spread: float = 0
     return arm, arm @ (g_true * force), force, f_max
 
 
+def run(name, arm, b, force=None, f_max=None, **options):
+    """One frame of (A, b, F, F_max) by the solver called ``name``, cold."""
+    return opt.solve(name, arm, b, force_N=force, max_force_N=f_max, **options)
+
+
+def reference(name, *frame, **options):
+    """The same frame by the solver's scipy reference."""
+    return run(opt.SOLVERS[name].reference_name, *frame, **options)
+
+
+def on(solver, arm, b, force, f_max):
+    """One frame of (A, b, F, F_max) by a Solver, warm-started from the frames before."""
+    return solver.solve(arm, b, force_N=force, max_force_N=f_max)
+
+
 def variable(result, f_max):
     return result.gain if result.gain is not None else result.force_N / f_max
 
@@ -54,13 +72,13 @@ def problem():
 
 @pytest.fixture(scope="module")
 def solved(problem):
-    return {name: opt.solve(name, *problem) for name in opt.SOLVERS}
+    return {name: run(name, *problem) for name in KERNEL}
 
 
 def test_emg_assisted_closed_form():
     """Lagrange: 2F_m(g_m − 1) + λ a_m F_m = 0 ⇒ g_m = 1 + a_m (b − Σ a F) / Σ a² F."""
     for b in (3.0, 2.0, 0.5):
-        r = opt.emg_assisted(ARM, [b], FORCE)
+        r = run("emg_assisted", ARM, [b], FORCE)
         a = ARM[0]
         expected = 1.0 + a * (b - a @ FORCE) / (a**2 @ FORCE)
         assert r.status == "solved" and r.kkt.max() < 1e-12
@@ -71,7 +89,7 @@ def test_emg_assisted_closed_form():
 
 def test_gain_bounds_closed_form():
     """b = 3.7 N·m: unbounded g₁ = 1.53 > 1.5, so g₁ = 1.5 and 0.02·150 + 0.01·50 g₂ = 3.7 ⇒ g₂ = 1.4."""
-    r = opt.emg_assisted_bounded(ARM, [3.7], FORCE)
+    r = run("emg_assisted_bounded", ARM, [3.7], FORCE)
     assert r.status == "solved" and r.kkt.max() < 1e-12
     np.testing.assert_allclose(r.gain, [1.5, 1.4], atol=1e-12)
     # the multiplier of the moment balance: 2F₂(g₂ − 1) + y a₂ F₂ = 0 ⇒ y = −80 N per N·m
@@ -81,10 +99,10 @@ def test_gain_bounds_closed_form():
 def test_static_optimization_closed_forms():
     """Σ (F/F_max)²: F_m = b a_m F_max,m² / Σ a² F_max² ; Σ (F/PCSA)³: F_m ∝ a_m^½ PCSA_m^{3/2}."""
     a, b = ARM[0], 2.0
-    r = opt.static_optimization(ARM, [b], None, F_MAX)
+    r = run("static_optimization", ARM, [b], None, F_MAX)
     np.testing.assert_allclose(r.force_N, b * a * F_MAX**2 / (a**2 @ F_MAX**2), atol=1e-9)  # 64 N, 72 N
     assert r.gain is None and r.kkt.max() < 1e-12
-    r3 = opt.static_optimization_cubic(ARM, [b], None, F_MAX)
+    r3 = run("static_optimization_cubic", ARM, [b], None, F_MAX)
     expected = b * np.sqrt(a) * F_MAX**1.5 / np.sum(a**1.5 * F_MAX**1.5)
     assert r3.status == "solved" and r3.kkt.max() < 1e-9
     np.testing.assert_allclose(r3.force_N, expected, rtol=1e-9)
@@ -95,8 +113,8 @@ def test_symmetric_closed_form():
     """Above Σ a F both gains exceed 1, where the cost is (1 − g)²: the eq 3.31 answer.  Below,
     φ'(g) = 2(g − 1)/g³ = −y a_m gives each gain for a multiplier y, found by a scalar root."""
     a = ARM[0]
-    up = opt.emg_assisted_symmetric(ARM, [3.0], FORCE)
-    np.testing.assert_allclose(up.gain, opt.emg_assisted(ARM, [3.0], FORCE).gain, atol=1e-10)
+    up = run("emg_assisted_symmetric", ARM, [3.0], FORCE)
+    np.testing.assert_allclose(up.gain, run("emg_assisted", ARM, [3.0], FORCE).gain, atol=1e-10)
     b = 1.2
 
     def gain(y, arm):
@@ -104,7 +122,7 @@ def test_symmetric_closed_form():
 
     y = brentq(lambda y: sum(am * fm * gain(y, am) for am, fm in zip(a, FORCE)) - b, 1e-9, 1e9, xtol=1e-14)
     expected = np.array([gain(y, am) for am in a])
-    r = opt.emg_assisted_symmetric(ARM, [b], FORCE)
+    r = run("emg_assisted_symmetric", ARM, [b], FORCE)
     assert r.status == "solved" and r.kkt.max() < 1e-9 and np.all(r.gain < 1)
     np.testing.assert_allclose(r.gain, expected, atol=1e-9)
     np.testing.assert_allclose(r.moment_multiplier, [y], rtol=1e-7)
@@ -112,7 +130,7 @@ def test_symmetric_closed_form():
 
 def test_symmetric_cost_properties():
     """φ(g) = φ(1/g), φ is C² at g = 1 and φ'' ≥ 2 on g > 0 (the convexity the SQP relies on)."""
-    phi = opt._SymmetricGainDeviation()
+    phi = SYMMETRIC_GAIN_DEVIATION
     g = np.geomspace(1e-3, 1e3, 2001)
     np.testing.assert_allclose(phi.value(g), phi.value(1 / g), rtol=1e-12)
     np.testing.assert_allclose(phi.value(g), np.maximum((1 - g) ** 2, (1 - 1 / g) ** 2), rtol=1e-12)
@@ -127,15 +145,15 @@ def test_symmetric_cost_properties():
 
 def test_hand_problem_infeasible_and_soft():
     """0.5 ≤ g ≤ 1.5 caps the moment at 1.5 Σ a F = 3.75 N·m: b = 5 leaves −1.25 N·m at g = (1.5, 1.5)."""
-    hard = opt.emg_assisted_bounded(ARM, [5.0], FORCE)
+    hard = run("emg_assisted_bounded", ARM, [5.0], FORCE)
     assert hard.status == "infeasible" and not hard.solved
     np.testing.assert_allclose(hard.moment_residual_Nm, [-1.25], atol=1e-7)
-    soft = opt.emg_assisted_bounded(ARM, [5.0], FORCE, soft=True)
+    soft = run("emg_assisted_bounded", ARM, [5.0], FORCE, soft=True)
     assert soft.status == "soft"
     np.testing.assert_allclose(soft.gain, [1.5, 1.5], atol=1e-7)
     np.testing.assert_allclose(soft.moment_residual_Nm, [-1.25], atol=1e-7)
     # g ≥ 0 cannot produce a negative moment from two positive moment arms: the best is g = 0
-    neg = opt.emg_assisted(ARM, [-1.0], FORCE, soft=True)
+    neg = run("emg_assisted", ARM, [-1.0], FORCE, soft=True)
     assert neg.status == "soft"
     np.testing.assert_allclose(neg.gain, [0.0, 0.0], atol=1e-7)
     np.testing.assert_allclose(neg.moment_residual_Nm, [1.0], atol=1e-7)
@@ -144,22 +162,22 @@ def test_hand_problem_infeasible_and_soft():
 def test_gain_active_only_and_decoupled_elements():
     """f = g F_active + F_passive; an element with no force keeps gain 1."""
     passive = np.array([30.0, 10.0])
-    r = opt.emg_assisted(ARM, [3.0], FORCE, passive_force_N=passive, gain_active_only=True)
+    r = run("emg_assisted", ARM, [3.0], FORCE, passive_force_N=passive, gain_active_only=True)
     active = FORCE - passive
     a = ARM[0]
     expected = 1.0 + a * (3.0 - a @ FORCE) / (a**2 @ active)
     np.testing.assert_allclose(r.gain, expected, atol=1e-12)
     np.testing.assert_allclose(r.force_N, expected * active + passive, atol=1e-9)
     arm = np.array([[0.02, 0.01, 0.03]])
-    z = opt.emg_assisted(arm, [3.0], np.array([100.0, 50.0, 0.0]))
+    z = run("emg_assisted", arm, [3.0], np.array([100.0, 50.0, 0.0]))
     assert z.gain[2] == pytest.approx(1.0, abs=1e-12) and z.force_N[2] == 0.0
     with pytest.raises(InvalidInputError):
-        opt.emg_assisted(ARM, [3.0], FORCE, gain_active_only=True)
+        run("emg_assisted", ARM, [3.0], FORCE, gain_active_only=True)
     with pytest.raises(InvalidInputError):
-        opt.emg_assisted(ARM, [3.0], FORCE, passive_force_N=FORCE + 1, gain_active_only=True)
+        run("emg_assisted", ARM, [3.0], FORCE, passive_force_N=FORCE + 1, gain_active_only=True)
 
 
-@pytest.mark.parametrize("name", list(opt.SOLVERS))
+@pytest.mark.parametrize("name", KERNEL)
 def test_kkt_on_random_problem(name, problem, solved):
     r = solved[name]
     arm, b, force, f_max = problem
@@ -174,11 +192,11 @@ def test_kkt_on_random_problem(name, problem, solved):
     assert np.all(x >= lower - 1e-12) and np.all(x <= upper + 1e-12)
 
 
-@pytest.mark.parametrize("name", list(opt.SOLVERS))
+@pytest.mark.parametrize("name", KERNEL)
 def test_agrees_with_reference(name, problem, solved):
     """The fast path (active sets, ProxSuite, SQP) against scipy's SLSQP on the same problem."""
     arm, b, force, f_max = problem
-    ref = opt.reference_solve(name, *problem)
+    ref = reference(name, *problem)
     r = solved[name]
     assert ref.status == "solved"
     np.testing.assert_allclose(variable(r, f_max), variable(ref, f_max), rtol=0, atol=1e-5)
@@ -190,7 +208,7 @@ def assert_minimum_along_null_space(C, force, gain, trials: int = 50):
     """The symmetric cost rises along random directions d with C d = 0 (steps of 0.1 % and 1 %)."""
     null = np.linalg.svd(C)[2][C.shape[0]:].T
     rng = np.random.default_rng(1)
-    phi = opt._SymmetricGainDeviation()
+    phi = SYMMETRIC_GAIN_DEVIATION
     base = np.sum(force * phi.value(gain))
     for _ in range(trials):
         d = null @ rng.standard_normal(null.shape[1])
@@ -215,9 +233,9 @@ def test_symmetric_where_eq_3_31_switches_muscles_off():
     arm, _, force, _ = random_problem(0)
     rng = np.random.default_rng(7)
     b = arm @ (np.exp(rng.normal(0.0, 1.0, force.size)) * force)
-    quadratic = opt.emg_assisted(arm, b, force)
+    quadratic = run("emg_assisted", arm, b, force)
     assert np.sum(quadratic.gain[force > 0] < 1e-9) >= 3
-    r = opt.emg_assisted_symmetric(arm, b, force)
+    r = run("emg_assisted_symmetric", arm, b, force)
     assert r.status == "solved" and r.kkt.max() < KKT and r.qp_solves <= 12
     assert r.gain[force > 0].min() > 0.3
     assert_minimum_along_null_space(arm * force, force, r.gain)
@@ -228,23 +246,23 @@ def test_kkt_residuals_catch_wrong_multipliers():
     args = (np.zeros((1, 1)), np.zeros(1))
     x, y = np.array([1.0]), np.zeros(1)
     grad = 2 * (x - 2)
-    good = opt.kkt_residuals(grad, *args, np.zeros(1), np.ones(1), x, y, np.array([2.0]))
+    good = kernel.kkt_residuals(grad, *args, np.zeros(1), np.ones(1), x, y, np.array([2.0]))
     assert good.max() == 0.0
-    assert opt.kkt_residuals(grad, *args, np.zeros(1), np.ones(1), x, y, np.array([-2.0])).stationarity > 0.5
-    flipped = opt.kkt_residuals(-grad, *args, np.zeros(1), np.ones(1), x, y, np.array([-2.0]))
+    assert kernel.kkt_residuals(grad, *args, np.zeros(1), np.ones(1), x, y, np.array([-2.0])).stationarity > 0.5
+    flipped = kernel.kkt_residuals(-grad, *args, np.zeros(1), np.ones(1), x, y, np.array([-2.0]))
     assert flipped.stationarity == 0.0 and flipped.complementarity > 0.3
-    unbounded = opt.kkt_residuals(grad, *args, np.zeros(1), np.full(1, np.inf), x, y, np.array([2.0]))
+    unbounded = kernel.kkt_residuals(grad, *args, np.zeros(1), np.full(1, np.inf), x, y, np.array([2.0]))
     assert unbounded.complementarity > 0.3
-    off = opt.kkt_residuals(grad, np.ones((1, 1)), np.array([3.0]), np.zeros(1), np.ones(1), x, y, np.array([2.0]))
+    off = kernel.kkt_residuals(grad, np.ones((1, 1)), np.array([3.0]), np.zeros(1), np.ones(1), x, y, np.array([2.0]))
     assert off.primal_feasibility == pytest.approx(2.0 / 3.0)
 
 
 def test_round_trip_static_to_emg(problem):
     """Static-optimisation forces taken as the EMG prediction balance the moments already: g = 1."""
     arm, b, _, f_max = problem
-    forces = opt.static_optimization(arm, b, None, f_max).force_N
+    forces = run("static_optimization", arm, b, None, f_max).force_N
     for name in EMG:
-        r = opt.solve(name, arm, b, forces)
+        r = run(name, arm, b, forces)
         assert r.status == "solved"
         np.testing.assert_allclose(r.gain, 1.0, atol=1e-3)
         assert np.abs(r.gain - 1).max() < 1e-9 and r.objective < 1e-12
@@ -254,14 +272,14 @@ def test_infeasible_and_soft_against_reference(problem):
     """Bounded gains cannot make 2.5 times the EMG moment: the true minimal residual, then soft."""
     arm, b, force, f_max = problem
     b_far = 2.5 * arm @ force
-    ref_hard = opt.reference_solve("emg_assisted_bounded", arm, b_far, force)
-    hard = opt.emg_assisted_bounded(arm, b_far, force)
+    ref_hard = reference("emg_assisted_bounded", arm, b_far, force)
+    hard = run("emg_assisted_bounded", arm, b_far, force)
     assert hard.status == ref_hard.status == "infeasible"
     assert hard.moment_residual_max_Nm > 1.0
     np.testing.assert_allclose(hard.moment_residual_Nm, arm @ hard.force_N - b_far, atol=1e-12)
     np.testing.assert_allclose(hard.moment_residual_Nm, ref_hard.moment_residual_Nm, atol=1e-6)
-    soft = opt.emg_assisted_bounded(arm, b_far, force, soft=True)
-    ref_soft = opt.reference_solve("emg_assisted_bounded", arm, b_far, force, soft=True)
+    soft = run("emg_assisted_bounded", arm, b_far, force, soft=True)
+    ref_soft = reference("emg_assisted_bounded", arm, b_far, force, soft=True)
     assert soft.status == ref_soft.status == "soft"
     assert soft.kkt.max() < KKT
     np.testing.assert_allclose(soft.moment_residual_Nm, ref_soft.moment_residual_Nm, atol=1e-6)
@@ -269,12 +287,12 @@ def test_infeasible_and_soft_against_reference(problem):
     assert soft.objective <= hard.objective + 1e-9
     assert abs(soft.objective - ref_soft.objective) <= 1e-6 * ref_soft.objective
     # the symmetric and cubic costs go through the same two phases (SQP in phase 2)
-    sym = opt.emg_assisted_symmetric(arm, -b_far, force, bounds=(0.5, 1.5), soft=True)
+    sym = run("emg_assisted_symmetric", arm, -b_far, force, bounds=(0.5, 1.5), soft=True)
     assert sym.status == "soft" and sym.kkt.max() < KKT
-    lsq = opt.emg_assisted_bounded(arm, -b_far, force)
+    lsq = run("emg_assisted_bounded", arm, -b_far, force)
     np.testing.assert_allclose(np.linalg.norm(sym.moment_residual_Nm), np.linalg.norm(lsq.moment_residual_Nm),
                                rtol=1e-6)
-    cubic = opt.static_optimization_cubic(arm, 10 * b, None, f_max, bounds=(0.0, 1.0), soft=True)
+    cubic = run("static_optimization_cubic", arm, 10 * b, None, f_max, bounds=(0.0, 1.0), soft=True)
     assert cubic.status == "soft" and cubic.kkt.max() < KKT
 
 
@@ -293,14 +311,14 @@ def frames(n: int = 12, seed: int = 0):
     return out
 
 
-@pytest.mark.parametrize("name", list(opt.SOLVERS))
+@pytest.mark.parametrize("name", KERNEL)
 def test_warm_start_same_answers_fewer_iterations(name):
     seq = frames()
     cold = opt.Solver(name, warm_start=False)
     warm = opt.Solver(name)
     proxsuite_only = opt.Solver(name, active_set_prediction=False)
-    runs = {s: [s.solve(*frame) for frame in seq] for s in (cold, warm, proxsuite_only)}
-    tol = 1e-9 if opt.SOLVERS[name] in (opt.emg_assisted, opt.emg_assisted_bounded, opt.static_optimization) else 2e-7
+    runs = {s: [on(s, *frame) for frame in seq] for s in (cold, warm, proxsuite_only)}
+    tol = 1e-9 if opt.SOLVERS[name].cost.quadratic else 2e-7
     for s in (warm, proxsuite_only):
         for r, c, frame in zip(runs[s], runs[cold], seq):
             assert r.status == c.status == "solved" and r.kkt.max() < KKT
@@ -319,10 +337,10 @@ def test_infeasible_frame_inside_a_sequence(name):
     arm, b, force, f_max = seq[3]
     seq[3] = (arm, 2.5 * arm @ force, force, f_max)
     warm = opt.Solver(name, bounds=(0.5, 1.5))
-    results = [warm.solve(*frame) for frame in seq]
+    results = [on(warm, *frame) for frame in seq]
     assert [r.status for r in results] == ["solved"] * 3 + ["infeasible"] + ["solved"] * 2
     for r, frame in zip(results[4:], seq[4:]):
-        np.testing.assert_allclose(r.gain, opt.solve(name, *frame, bounds=(0.5, 1.5)).gain, atol=2e-7)
+        np.testing.assert_allclose(r.gain, run(name, *frame, bounds=(0.5, 1.5)).gain, atol=2e-7)
 
 
 @pytest.mark.parametrize("name", ["emg_assisted", "static_optimization", "emg_assisted_symmetric"])
@@ -332,9 +350,9 @@ def test_soft_on_every_frame_of_a_warm_sequence(name):
     bounds = (0.0, 1.0) if name.startswith("static") else (0.0, 1.5)
     solver = opt.Solver(name, bounds=bounds, soft=True)
     for frame in seq:
-        r = solver.solve(*frame)
+        r = on(solver, *frame)
         assert r.status == "soft" and r.kkt.max() < KKT
-        hard = opt.solve(name, *frame, bounds=bounds)
+        hard = run(name, *frame, bounds=bounds)
         assert hard.status == "infeasible"
         np.testing.assert_allclose(r.moment_residual_Nm, hard.moment_residual_Nm, atol=1e-6)
         x = variable(r, frame[3])
@@ -344,7 +362,7 @@ def test_soft_on_every_frame_of_a_warm_sequence(name):
 def test_solver_object_and_validation(problem):
     arm, b, force, f_max = problem
     s = opt.Solver("emg_assisted_bounded", bounds=(0.4, 1.6))
-    r = s.solve(arm, b, force)
+    r = s.solve(arm, b, force_N=force)
     assert "emg_assisted_bounded" in repr(s) and "solved" in repr(r) and "N·m" in repr(r)
     assert r.gain.min() >= 0.4 - 1e-12
     with pytest.raises(InvalidInputError):
@@ -352,15 +370,15 @@ def test_solver_object_and_validation(problem):
     with pytest.raises(InvalidInputError):
         opt.Solver("static_optimization", gain_active_only=True)
     with pytest.raises(InvalidInputError):
-        opt.solve("emg_assisted", arm, b[:-1], force)
+        run("emg_assisted", arm, b[:-1], force)
     with pytest.raises(InvalidInputError):
-        opt.solve("emg_assisted", arm, b, -force)
+        run("emg_assisted", arm, b, -force)
     with pytest.raises(InvalidInputError):
-        opt.solve("emg_assisted", arm, b)
+        run("emg_assisted", arm, b)
     with pytest.raises(InvalidInputError):
-        opt.solve("static_optimization", arm, b, force)
+        run("static_optimization", arm, b, force)
     with pytest.raises(InvalidInputError):
-        opt.solve("emg_assisted", arm, b, force, bounds=(1.5, 0.5))
+        run("emg_assisted", arm, b, force, bounds=(1.5, 0.5))
 
 
 def test_bench_script_smoke(capsys):
@@ -369,11 +387,11 @@ def test_bench_script_smoke(capsys):
     spec.loader.exec_module(bench)
     assert bench.main(["--frames", "3", "--reference-frames", "0", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["solvers"]) == set(opt.SOLVERS)
+    assert set(out["solvers"]) == set(KERNEL)
     assert all(v["warm_ms_per_frame"] > 0 and v["all_solved"] for v in out["solvers"].values())
 
 
-@pytest.mark.parametrize("name", list(opt.SOLVERS))
+@pytest.mark.parametrize("name", KERNEL)
 def test_solve_batch_equals_frame_by_frame(name):
     """Solver.solve_batch gives the frame-by-frame answers and statuses, an infeasible frame included."""
     seq = frames(25)
@@ -381,9 +399,9 @@ def test_solve_batch_equals_frame_by_frame(name):
     seq[13] = (arm, 3.0 * arm @ np.maximum(force, f_max), force, f_max)     # beyond the muscles' reach
     bounds = {"bounds": (0.0, 1.0)} if name.startswith("static") else {"bounds": (0.0, 1.5)}
     one, many = opt.Solver(name, **bounds), opt.Solver(name, **bounds)
-    expected = [one.solve(*frame) for frame in seq]
+    expected = [on(one, *frame) for frame in seq]
     stack = [np.stack([frame[k] for frame in seq]) for k in range(4)]
-    got = many.solve_batch(*stack)
+    got = many.solve_batch(stack[0], stack[1], force_N=stack[2], max_force_N=stack[3])
     assert len(got) == len(seq)
     assert [r.status for r in expected] == list(got.status) == ["solved"] * 13 + ["infeasible"] + ["solved"] * 11
     for i, (r, frame) in enumerate(zip(expected, seq)):
@@ -393,7 +411,7 @@ def test_solve_batch_equals_frame_by_frame(name):
         if r.solved:
             assert g.kkt.max() < KKT and g.moment_residual_max_Nm < 1e-6
     # the batch continues the warm sequence: the next frame as the frame-by-frame solver would
-    np.testing.assert_allclose(many.solve(*seq[0]).force_N, one.solve(*seq[0]).force_N, atol=1e-6)
+    np.testing.assert_allclose(on(many, *seq[0]).force_N, on(one, *seq[0]).force_N, atol=1e-6)
 
 
 def test_dual_newton_solves_the_quadratic_programs_from_any_start():
@@ -405,8 +423,10 @@ def test_dual_newton_solves_the_quadratic_programs_from_any_start():
         C = np.stack([arm * force for arm, _, force, _ in problems])
         d = np.stack([b for _, b, _, _ in problems])
         w = np.stack([np.where(force > 0, force, 1.0) for _, _, force, _ in problems])
-        ok, x, y, z, its, kkt = opt._dual_newton_batch(C, d, 2 * w, -2 * w, lower, upper, np.zeros((3, 24)), 1e-7)
+        none = np.zeros((3, 220), dtype=bool)
+        ok, qp, kkt, _, _ = kernel.newton_qp(2 * w, -2 * w, C, d, lower, upper, none, none, 1e-7)
+        x, its = qp.x, qp.iterations
         assert ok.all() and np.all(kkt < 1e-10) and np.all(its > 0)
         for i, (arm, b, force, f_max) in enumerate(problems):
-            expected = opt.solve("emg_assisted", arm, b, force, f_max, bounds=bounds)
+            expected = run("emg_assisted", arm, b, force, f_max, bounds=bounds)
             np.testing.assert_allclose(x[i][force > 0], expected.gain[force > 0], atol=1e-8)

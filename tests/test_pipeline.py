@@ -111,7 +111,7 @@ def test_kkt_conditions_hold_on_every_solved_frame(motion):
     assert ds["solved"].all(), "the motion trial balances at every frame with the 2 % undriven rule"
     solver = opt.Solver("emg_assisted")        # the same warm-started sequence run_trial solves
     for i, p in enumerate(problems):
-        res = solver.solve(p.A_m, p.b_Nm, p.force_N, p.f_max_N, passive_force_N=p.force_passive_N)
+        res = solver.solve(p.A_m, p.b_Nm, force_N=p.force_N, passive_force_N=p.force_passive_N)
         assert res.status == "solved"
         # run_trial solved these same problems
         np.testing.assert_allclose(res.gain, ds["gain"].values[i], atol=1e-9)
@@ -137,7 +137,7 @@ def test_kkt_conditions_hold_with_upper_bounds_binding(neck, ev, pushed):
     solver = opt.Solver("emg_assisted", bounds=(0.0, 5.0))
     binding = 0
     for i, p in enumerate(frame_problems(neck, ev, trial, **UNDRIVEN)):
-        res = solver.solve(p.A_m, p.b_Nm, p.force_N, p.f_max_N, passive_force_N=p.force_passive_N)
+        res = solver.solve(p.A_m, p.b_Nm, force_N=p.force_N, passive_force_N=p.force_passive_N)
         assert res.status == result.dataset["status"].values[i]
         if res.solved:
             assert res.kkt.max() < KKT_TOLERANCE
@@ -153,10 +153,10 @@ def test_proxsuite_and_the_reference_agree_on_a_recorded_trial(neck, ev, tmp_pat
     assert recorded.kinematics_from == "markers" and recorded.emg.units == "fraction_mve"
     np.testing.assert_allclose(recorded.angles_deg, synthetic.angles_deg, atol=1e-3)
     fast = run_trial(neck, recorded, evaluator=ev, **UNDRIVEN)
-    # the reference evaluator computes its Jacobians by finite differences (a given evaluator
-    # decides that, whatever run_trial's reference flag)
-    reference = run_trial(neck, recorded, evaluator=NeckEvaluator(neck, ev.anatomy, reference=True),
-                          reference=True, **UNDRIVEN)
+    # the thesis's method: finite-difference Jacobians and scipy's generic solver on every frame
+    reference = run_trial(neck, recorded, "emg_assisted_reference",
+                          evaluator=NeckEvaluator(neck, ev.anatomy, jacobian="finite_difference"),
+                          jacobian="finite_difference", **UNDRIVEN)
     assert fast.dataset["solved"].all() and reference.dataset["solved"].all()
     np.testing.assert_allclose(fast.dataset["gain"].values, reference.dataset["gain"].values, rtol=0, atol=1e-5)
     np.testing.assert_allclose(fast.dataset["joint_load_N"].values, reference.dataset["joint_load_N"].values,
@@ -168,7 +168,7 @@ def test_static_optimization_forces_come_back_through_emg_assisted(neck, ev):
     v = (neck.posture(flexion=15.4, lateral_bending=5.0, axial_rotation=10.0) - q) * RATE_HZ   # 20°/s flexing
     tau = ev.dynamics.compute(q, v, np.zeros_like(q)).tau[0]
     passive = ev.frame(q, v, tau, np.zeros(ev.n_m))
-    so = opt.solve("static_optimization", passive.A_m, passive.b_Nm, None, passive.f_max_N,
+    so = opt.solve("static_optimization", passive.A_m, passive.b_Nm, max_force_N=passive.f_max_N,
                    passive_force_N=passive.force_passive_N)
     assert so.solved
     # the activations that make those forces: a = f_active / (F_max f_l(ℓ/ℓ₀) f_v(−ℓ̇/ℓ₀)), eq 3.14-3.17
@@ -181,7 +181,7 @@ def test_static_optimization_forces_come_back_through_emg_assisted(neck, ev):
     activation = (so.force_N - passive.force_passive_N) / (passive.f_max_N * f_l * f_v)
     problem = ev.frame(q, v, tau, activation)
     np.testing.assert_allclose(problem.force_N, so.force_N, rtol=1e-9, atol=1e-9)
-    emg = opt.solve("emg_assisted", problem.A_m, problem.b_Nm, problem.force_N, problem.f_max_N,
+    emg = opt.solve("emg_assisted", problem.A_m, problem.b_Nm, force_N=problem.force_N,
                     passive_force_N=problem.force_passive_N)
     assert emg.solved
     np.testing.assert_allclose(emg.gain, 1.0, atol=1e-3)
@@ -250,7 +250,7 @@ def test_infeasible_frames_are_reported_never_solved(pushed, ev):
     assert np.all(ds["max_moment_residual_Nm"].values[6:] > 1.0)                    # N·m: far out of reach
     # the stored residual is the minimal one (unique): the reference's bounded least squares
     p = frame_problems(ev.neck, ev, trial, **UNDRIVEN)[-1]
-    ref = opt.reference_solve("emg_assisted", p.A_m, p.b_Nm, p.force_N, p.f_max_N, bounds=(0.0, 5.0))
+    ref = opt.solve("emg_assisted_reference", p.A_m, p.b_Nm, force_N=p.force_N, bounds=(0.0, 5.0))
     assert ref.status == "infeasible"
     np.testing.assert_allclose(ds["moment_residual_Nm"].values[-1], ref.moment_residual_Nm, atol=1e-5)
 

@@ -7,7 +7,7 @@ import pytest
 
 from cspine_pin import NeckModel
 from cspine_pin.exceptions import InvalidInputError
-from cspine_pin.solve.optimization import static_optimization
+from cspine_pin.solve.optimization import solve
 from cspine_pin.pipeline import NeckEvaluator
 from cspine_pin.study.strength import EXERTIONS, isometric_strength, load_problem, strength_table
 from cspine_pin.study.synthetic import SyntheticSubject, CoContraction
@@ -32,7 +32,7 @@ def held(ev, exertion, load):
     """Whether ProxSuite's static optimisation (a ∈ [0, 1]) balances every level under ``load``."""
     problems, per_unit, _ = load_problem(ev, exertion)
     b = problems.b_Nm[0] + load * per_unit
-    res = static_optimization(problems.A_m[0], b, max_force_N=problems.force_active_N[0],
+    res = solve("static_optimization", problems.A_m[0], b, max_force_N=problems.force_active_N[0],
                               passive_force_N=problems.force_passive_N[0], bounds=(0.0, 1.0))
     return res.solved
 

@@ -48,6 +48,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 from ..exceptions import InvalidInputError
 from ..files import write_atomically
 from ..pipeline import COMPONENTS
+from ..solve.optimization import SOLVERS
 
 #: Environment that pins BLAS and OpenMP to one thread (read when the libraries load): the workers'.
 ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -427,7 +428,7 @@ def read_trial(spec: TrialSpec, solver: str = "emg_assisted"):
         angles_rate=spec.angles_rate, angles_columns=spec.angles_columns or None, emg_rate=spec.emg_rate,
         emg_channels=spec.emg_channels or None, emg_units=spec.emg_units, exclude_channels=spec.exclude_channels,
         helmet=spec.helmet, percentile=spec.percentile, sex=spec.sex,
-        emg_required=not solver.startswith("static_optimization"))
+        emg_required=SOLVERS[solver].needs_emg)
     return trial.replace(name=spec.trial)
 
 
@@ -746,8 +747,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     manifest = manifest if isinstance(manifest, Manifest) else read_manifest(manifest)
     settings = RunSettings(solver, undriven, undriven_value, exact, dict(solver_options))
     for spec in manifest:
-        if spec.emg is None and spec.c3d is None and not settings.for_trial(spec)["solver"].startswith(
-                "static_optimization"):
+        if spec.emg is None and spec.c3d is None and SOLVERS[settings.for_trial(spec)["solver"]].needs_emg:
             raise InvalidInputError(_where(manifest.path, spec.line, "emg", spec.trial),
                                     f"required by solver {settings.for_trial(spec)['solver']} (without EMG use "
                                     "solver static_optimization)")

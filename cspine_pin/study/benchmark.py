@@ -16,6 +16,7 @@ import numpy as np
 
 from .batch import ONE_THREAD_ENV
 from ..exceptions import InvalidInputError
+from ..solve.optimization import solver_spec
 
 #: Bench: undriven muscles at 2 % MVE, so that every frame of the synthetic trial is solved (with
 #: the thesis's passive rule the upper levels miss the balance by a few mN·m: every frame would
@@ -56,7 +57,7 @@ def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES,
     """Time run_trial, fast path and reference path, on :func:`bench_trial` (call it on one core).
 
     The fast path runs ``frames`` frames after an untimed warm-up (imports, first ProxSuite
-    set-up); the reference (``reference=True``: finite-difference Jacobians, scipy's solver)
+    set-up); the reference (finite-difference Jacobians, the solver's scipy reference)
     runs ``reference_frames`` frames, and the fast path runs those too, to compare the gains.
     Per-trial work (kinematics, RNEA, EMG) is inside the timings; building the model and its
     anatomy is not.
@@ -71,7 +72,7 @@ def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES,
     model = model or NeckModel.build()
     anatomy = Anatomy(model)
     fast = NeckEvaluator(model, anatomy)
-    reference = NeckEvaluator(model, anatomy, reference=True)
+    reference = NeckEvaluator(model, anatomy, jacobian="finite_difference")
     rule, value = undriven
     kw = dict(undriven=rule, undriven_value=value)
     run_trial(model, bench_trial(6), solver, evaluator=fast, **kw)
@@ -81,7 +82,8 @@ def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES,
     elapsed = time.perf_counter() - start
     short = bench_trial(reference_frames)
     start = time.perf_counter()
-    ref = run_trial(model, short, solver, evaluator=reference, reference=True, **kw)
+    ref = run_trial(model, short, solver_spec(solver).reference_name, evaluator=reference,
+                    jacobian="finite_difference", **kw)
     ref_elapsed = time.perf_counter() - start
     check = run_trial(model, short, solver, evaluator=fast, **kw)
     both = check.dataset["solved"].values & ref.dataset["solved"].values

@@ -79,7 +79,8 @@ from ..files import write_atomically
 from ..io.readers import emg_from_c3d, read_c3d, read_trial_csv, trial_from_c3d, trial_to_c3d, write_c3d
 from ..model.kinematics import partition, posture_from_angles, rot_z, rotation_from_angles
 from ..model.neck import NeckModel, helmet_names
-from ..solve.optimization import Workspace, static_optimization
+from ..solve.kernel import Workspace
+from ..solve.optimization import solve
 from ..pipeline import FrameProblem, NeckEvaluator
 from ..model.range_of_motion import ROTATIONS
 from .strength import EXERTIONS
@@ -437,14 +438,14 @@ class SyntheticSubject:
     # --- the known muscle solution ------------------------------------------------------------------
     def _static(self, A: np.ndarray, b: np.ndarray, f_max: np.ndarray, passive: np.ndarray, lower: np.ndarray,
                 upper: np.ndarray, workspace: Workspace, soft: bool):
-        args = (A, b, None, f_max)
-        options = dict(passive_force_N=passive, bounds=(lower, upper), soft=soft)
+        args = ("static_optimization", A, b)
+        options = dict(max_force_N=f_max, passive_force_N=passive, bounds=(lower, upper), soft=soft)
         try:
-            return static_optimization(*args, workspace=workspace, **options)
+            return solve(*args, workspace=workspace, **options)
         except ConvergenceError:
             pass
         try:
-            return static_optimization(*args, workspace=None, **options)
+            return solve(*args, workspace=None, **options)
         except ConvergenceError:
             pass
         # the truth of a frame no solver finishes (seen at ext30 with a helmet: phase 1's KKT check
