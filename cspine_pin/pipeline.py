@@ -33,7 +33,7 @@ from .model.neck import NeckModel
 from .anatomy.paths import finite_difference_jacobian
 from .anatomy.tissues import muscle_force_N
 from .exceptions import InvalidInputError
-from .solve.optimization import Solver, solver_spec
+from .solve.optimization import SOLVERS, Solver
 
 COMPONENTS: tuple[str, ...] = ("compression", "ap_shear", "ml_shear")
 #: How NeckEvaluator computes the paths' Jacobians ∂ℓ/∂q.
@@ -303,7 +303,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                                      exclude_channels=exclude_channels, groups=groups)
         act = ev.element_activation(ma.muscles, ma.sides, np.clip(ma.activation, 0.0, 1.0))
     else:
-        if n_m and solver_spec(solver).needs_emg:
+        if n_m and SOLVERS[solver].needs_emg:
             raise InvalidInputError("emg", f"solver {solver} needs EMG; trial {trial.name!r} has none "
                                            "(use static_optimization)")
         act = np.zeros((n, n_m))

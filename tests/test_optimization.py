@@ -424,8 +424,8 @@ def test_dual_newton_solves_the_quadratic_programs_from_any_start():
         d = np.stack([b for _, b, _, _ in problems])
         w = np.stack([np.where(force > 0, force, 1.0) for _, _, force, _ in problems])
         none = np.zeros((3, 220), dtype=bool)
-        ok, qp, kkt, _, _ = kernel.newton_qp(2 * w, -2 * w, C, d, lower, upper, none, none, 1e-7)
-        x, its = qp.x, qp.iterations
+        ok, qp, _, _ = kernel.newton_qp(2 * w, -2 * w, C, d, lower, upper, none, none, 1e-7)
+        x, its, kkt = qp.x, qp.iterations, qp.kkt
         assert ok.all() and np.all(kkt < 1e-10) and np.all(its > 0)
         for i, (arm, b, force, f_max) in enumerate(problems):
             expected = run("emg_assisted", arm, b, force, f_max, bounds=bounds)

@@ -16,7 +16,7 @@ import numpy as np
 
 from .batch import ONE_THREAD_ENV
 from ..exceptions import InvalidInputError
-from ..solve.optimization import solver_spec
+from ..solve.optimization import SOLVERS
 
 #: Bench: undriven muscles at 2 % MVE, so that every frame of the synthetic trial is solved (with
 #: the thesis's passive rule the upper levels miss the balance by a few mN·m: every frame would
@@ -82,7 +82,7 @@ def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES,
     elapsed = time.perf_counter() - start
     short = bench_trial(reference_frames)
     start = time.perf_counter()
-    ref = run_trial(model, short, solver_spec(solver).reference_name, evaluator=reference,
+    ref = run_trial(model, short, SOLVERS[solver].reference_name, evaluator=reference,
                     jacobian="finite_difference", **kw)
     ref_elapsed = time.perf_counter() - start
     check = run_trial(model, short, solver, evaluator=fast, **kw)
