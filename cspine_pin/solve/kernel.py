@@ -118,45 +118,41 @@ def newton_qp(h: Array, c: Array, C: Array, d: Array, lower: Array, upper: Array
     n, k, _ = C.shape
     h_inv = 1.0 / h
     finite_lower, finite_upper = np.isfinite(lower), np.isfinite(upper)
+    has_upper = bool(finite_upper.any())            # not for eq 3.31: half the set work saved
     at_lower = at_lower & finite_lower
     at_upper = at_upper & finite_upper & ~at_lower
     free = ~(at_lower | at_upper)
     schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C.transpose(0, 2, 1)
-    y, u = np.zeros((n, k)), -c * h_inv
+    y, u, alpha = np.zeros((n, k)), -c * h_inv, 1.0
     settled = np.zeros(n, dtype=bool)
     iterations = np.zeros(n, dtype=int)
     for iteration in range(_NEWTON_MAX_ITERATIONS):
-        damped = iteration >= _UNDAMPED_ITERATIONS
-        if not damped:
-            x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
-            target = _solve_many(schur, -(C @ np.where(free, c * h_inv, -x_bound)[:, :, None])[..., 0] - d)
+        if iteration < _UNDAMPED_ITERATIONS:
+            x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0) if has_upper else 0.0)
+            y = _solve_many(schur, -(C @ np.where(free, c * h_inv, -x_bound)[:, :, None])[..., 0] - d)
         else:
             gradient = (C @ np.clip(u, lower, upper)[:, :, None])[..., 0] - d
-            target = y + _solve_many(schur, gradient, 1e-12)
-            slope, value = np.sum(gradient * (target - y), axis=1), _dual_value(h, d, lower, upper, y, u)
-        target = np.where(settled[:, None], y, target)
-        cty_target = (target[:, None, :] @ C)[:, 0]
-        alpha = np.ones(n)
-        while True:
-            trial_u = -(c + (1.0 - alpha[:, None]) * (-h * u - c) + alpha[:, None] * cty_target) * h_inv
-            new_lower, new_upper = finite_lower & (trial_u < lower), finite_upper & (trial_u > upper)
-            same = (new_lower == at_lower).all(axis=1) & (new_upper == at_upper).all(axis=1)
-            if not damped:
-                break
-            # where the sets do not change, φ is along the whole step a concave quadratic that rises by
-            # at least half the slope: Armijo's rule holds, whatever the rounding of its value says
-            trial = _dual_value(h, d, lower, upper, y + alpha[:, None] * (target - y), trial_u)
-            short = ~same & ~(trial >= value + _ARMIJO * alpha * slope) & (alpha > 0.0)
-            if not short.any():
-                break
-            # no ascent after 30 halvings (a step spoilt by rounding): the frame stays where it is
-            alpha = np.where(short, np.where(alpha > 2.0**-_BACKTRACKS, 0.5 * alpha, 0.0), alpha)
-        if damped:                                      # Cᵀy afresh, lest rounding accumulate
-            y = np.where(alpha[:, None] == 1.0, target, y + alpha[:, None] * (target - y))
-            u = -(c + (y[:, None, :] @ C)[:, 0]) * h_inv
-            new_lower, new_upper = finite_lower & (u < lower), finite_upper & (u > upper)
-        else:
-            y, u = target, trial_u
+            step = np.where(settled[:, None], 0.0, _solve_many(schur, gradient, 1e-12))
+            slope, value = np.sum(gradient * step, axis=1), _dual_value(h, d, lower, upper, y, u)
+            u_step = (step[:, None, :] @ C)[:, 0] * h_inv
+            alpha = np.ones(n)
+            while True:
+                trial_u = u - alpha[:, None] * u_step
+                same = (((trial_u < lower) & finite_lower) == at_lower).all(axis=1)
+                same &= (((trial_u > upper) & finite_upper) == at_upper).all(axis=1)
+                # where the sets do not change, φ is along the whole step a concave quadratic that rises by
+                # at least half the slope: Armijo's rule holds, whatever the rounding of its value says
+                trial = _dual_value(h, d, lower, upper, y + alpha[:, None] * step, trial_u)
+                short = ~same & ~(trial >= value + _ARMIJO * alpha * slope) & (alpha > 0.0)
+                if not short.any():
+                    break
+                # no ascent after 30 halvings (a step spoilt by rounding): the frame stays where it is
+                alpha = np.where(short, np.where(alpha > 2.0**-_BACKTRACKS, 0.5 * alpha, 0.0), alpha)
+            y = y + alpha[:, None] * step
+        u = -(c + (y[:, None, :] @ C)[:, 0]) * h_inv     # Cᵀy afresh after each step: no rounding builds up
+        new_lower = finite_lower & (u < lower)
+        new_upper = finite_upper & (u > upper) if has_upper else at_upper
+        same = (new_lower == at_lower).all(axis=1) & ((new_upper == at_upper).all(axis=1) if has_upper else True)
         iterations += ~settled
         settled |= (alpha == 1.0) & same | (alpha == 0.0) | ~np.isfinite(y).all(axis=1)
         if settled.all():
@@ -173,7 +169,7 @@ def newton_qp(h: Array, c: Array, C: Array, d: Array, lower: Array, upper: Array
     z = h * (u - x)
     kkt = kkt_residuals_batch(h * x + c, C, d, lower, upper, x, y, z)
     accepted = kkt.max(axis=1) <= min(_DIRECT_KKT_TOLERANCE, tolerance)
-    return accepted, Solution(x, y, z, iterations, kkt=kkt), finite_lower & (u < lower), finite_upper & (u > upper)
+    return accepted, Solution(x, y, z, iterations, kkt=kkt), new_lower, new_upper
 
 
 def _dual_value(h: Array, d: Array, lower: Array, upper: Array, y: Array, u: Array) -> Array:
@@ -184,9 +180,10 @@ def _dual_value(h: Array, d: Array, lower: Array, upper: Array, y: Array, u: Arr
 
 def _solve_many(S: Array, r: Array, ridge: float = 0.0) -> Array:
     """y with (S + ridge tr S) y = r for a stack of S; a ridge of 10⁻¹² where some S is singular."""
+    if ridge:
+        S = S + ridge * np.trace(S, axis1=1, axis2=2)[:, None, None] * np.eye(len(r[0]))
     try:
-        return np.linalg.solve(S + ridge * np.trace(S, axis1=1, axis2=2)[:, None, None] * np.eye(len(r[0])),
-                               r[..., None])[..., 0]
+        return np.linalg.solve(S, r[..., None])[..., 0]
     except np.linalg.LinAlgError:       # that frame's step is then garbage, and its KKT test says so
         return _solve_many(S + 1e-300 * np.eye(len(r[0])), r, 1e-12)
 

@@ -166,7 +166,7 @@ def _checked(value: Any, field: str, shapes: tuple[tuple[int, ...], ...], forces
     a = np.asarray(value, dtype=float)
     if a.shape not in shapes:
         raise InvalidInputError(field, f"shape {a.shape}, expected {shapes[-1]}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a.sum()) and not np.all(np.isfinite(a)):      # the sum first: one pass, no mask
         raise InvalidInputError(field, "contains NaN or infinite values")
     if forces and np.any(a < 0.0):
         raise InvalidInputError(field, "muscle forces must be ≥ 0")
