@@ -198,10 +198,8 @@ def binding_sets(x: Array, lower: Array, upper: Array) -> tuple[Array, Array]:
 class Workspace:
     """What one solver carries from frame to frame: the last binding sets and the last solution.
 
-    Args:
-        warm_start: start each frame from the one before (its sets, its solution for the SQP,
-            phase 1 first after an infeasible frame); False solves every frame cold.
-        active_set_prediction: Newton from the previous sets before ProxSuite (False: ProxSuite).
+    ``warm_start=False`` solves every frame cold; ``active_set_prediction=False`` skips Newton from
+    the previous sets (every QP to ProxSuite, then polished).
     """
 
     def __init__(self, warm_start: bool = True, active_set_prediction: bool = True) -> None:
@@ -225,10 +223,8 @@ class Workspace:
 
     def solve_qp(self, h: Array, c: Array, C: Array, d: Array, lower: Array, upper: Array, tolerance: float,
                  patient: bool = True) -> Solution | None:
-        """One QP (module docstring): a solution whose KKT residuals pass ``tolerance``, or None.
-
-        ``patient=False`` caps ProxSuite's iterations, for a QP that may well be infeasible.
-        """
+        """One QP (module docstring): a solution whose KKT residuals pass ``tolerance``, or None
+        (``patient=False``: ProxSuite's iterations capped, for a QP that may well be infeasible)."""
         one = (h[None], c[None], C[None], d[None], lower, upper)
         newton = self.predict(*one, tolerance)
         iterations = 0 if newton is None else int(newton[1].iterations[0])

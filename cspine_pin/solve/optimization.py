@@ -19,11 +19,10 @@ branch), and ``solve`` and ``Solver`` take the same arrays whatever the solver:
 =============================  =================================================================
 
 F, the EMG-predicted force of each element (N), also weighs it (the thesis relaxes Cholewicki and
-McGill's moment weighting, 3.4.1); with ``gain_active_only`` the gain scales only the active part,
-f = g ∘ F_active + F_passive.  Static optimisation's variable is a = f / F_max, f = F_passive +
-a ∘ F_max when the passive forces are given.  ``Solver.solve_batch`` (what ``run_trial`` uses) sends
-the frames of a quadratic cost in blocks of ten through the kernel, each from the binding sets of
-the frame before its block; any other frame is solved alone (``program.solve_frame``), warm-started.
+McGill's moment weighting, 3.4.1); with ``gain_active_only`` f = g ∘ F_active + F_passive.  Static
+optimisation's variable is a = f / F_max (f = F_passive + a ∘ F_max with passive forces).
+``Solver.solve_batch`` sends a quadratic cost's frames in blocks of ten through the kernel, each from
+the binding sets of the frame before its block; other frames are solved alone, warm-started.
 """
 
 from __future__ import annotations
@@ -171,7 +170,8 @@ class Solver:
         for key in options:
             if key not in Options.__dataclass_fields__ or (key == "gain_active_only" and not self.spec.needs_emg):
                 raise InvalidInputError(key, f"not an option of {name}")
-        self.options = Options(**{**options, "bounds": options.get("bounds") or self.spec.bounds})
+        self.options = Options(**{**options, "bounds": self.spec.bounds if options.get("bounds") is None
+                                  else options["bounds"]})
         self.workspace = Workspace(warm_start, active_set_prediction)
 
     def solve(self, moment_arm_m: Any, target_moment_Nm: Any, *, force_N: Any = None, max_force_N: Any = None,
@@ -225,6 +225,7 @@ class Solver:
         return out
 
     def _frame(self, out: SolverResult, program: Program, i: int, strict: bool) -> None:
+        """Frame i alone: "failed" if it cannot be finished (unless ``strict``), and the next starts afresh."""
         try:
             out.write(i, program[i], reference_solve(program[i], self.options) if self.spec.reference
                       else solve_frame(program[i], self.options, self.workspace))

@@ -108,11 +108,8 @@ class Options:
 
 @dataclasses.dataclass
 class Program:
-    """min Σ w φ(x) s.t. C x = d, lower ≤ x ≤ upper, forces f = offset + scale ∘ x (module docstring).
-
-    The frame arrays (weight, scale, offset (N, n_m), C, moment_arm_m (N, k, n_m), d, target_moment_Nm
-    (N, k)) have a leading frame axis, or none for one frame (``program[i]``); the bounds are (n_m,).
-    """
+    """min Σ w φ(x) s.t. C x = d, lower ≤ x ≤ upper, forces f = offset + scale ∘ x; the arrays but the
+    bounds (n_m,) have a leading frame axis (N frames), or none (one frame, ``program[i]``)."""
 
     solver: str
     cost: Cost
@@ -208,11 +205,18 @@ def build_program(solver: str, cost: Cost, companion: Cost | None, is_gain: bool
                    b - (A @ offset[:, :, None])[..., 0], scale, offset, A, b)
 
 
-def _sqp(program: Program, workspace: Workspace, x: Array, feasible: bool, tolerance: float) -> Solution | None:
-    """SQP with exact Hessian from x (module docstring): x and the last QP's multipliers; None if infeasible."""
+def _minimise(program: Program, workspace: Workspace, x: Array, feasible: bool, tolerance: float,
+              companion_start: bool = False) -> Solution | None:
+    """The cost by SQP with exact Hessian (module docstring), from x or (``companion_start``) from the
+    companion's solution: x and the last QP's multipliers; None if the program is infeasible."""
     cost, w = program.cost, program.model_weight
-    x = np.clip(x, program.lower, program.upper)
     iterations = solves = 0
+    if companion_start and program.companion is not None:
+        start = _minimise(dataclasses.replace(program, cost=program.companion), workspace, x, feasible, tolerance)
+        if start is None:
+            return None
+        x, feasible, iterations, solves = start.x, True, start.iterations, start.qp_solves
+    x = np.clip(x, program.lower, program.upper)
     for _ in range(_SQP_MAX_ITERATIONS):
         g, h = w * cost.gradient(x), w * cost.curvature(x)
         # from an infeasible x: the step within the trust region, then (if that is infeasible) without
@@ -242,21 +246,6 @@ def _sqp(program: Program, workspace: Workspace, x: Array, feasible: bool, toler
     if program.kkt(x, qp).max() <= tolerance:
         return Solution(x, qp.y, qp.z, iterations, solves)
     raise ConvergenceError(f"SQP on {cost.name}: no convergence in {_SQP_MAX_ITERATIONS} Newton steps")
-
-
-def _minimise(program: Program, workspace: Workspace, x0: Array, feasible: bool, tolerance: float,
-              companion_start: bool = False) -> Solution | None:
-    """The program's cost by SQP (``companion_start``: from the companion's solution); None if infeasible."""
-    start = None
-    if companion_start and program.companion is not None:
-        start = _minimise(dataclasses.replace(program, cost=program.companion), workspace, x0, feasible, tolerance)
-        if start is None:
-            return None
-        x0, feasible = start.x, True
-    out = _sqp(program, workspace, x0, feasible, tolerance)
-    if out is not None and start is not None:
-        out.iterations, out.qp_solves = out.iterations + start.iterations, out.qp_solves + start.qp_solves
-    return out
 
 
 def solve_frame(program: Program, options: Options, workspace: Workspace) -> Solution:
