@@ -117,19 +117,20 @@ def newton_qp(h: Array, c: Array, C: Array, d: Array, lower: Array, upper: Array
     (N,), the solutions with their KKT residuals (N, 3), their binding sets at_lower, at_upper."""
     n, k, _ = C.shape
     h_inv = 1.0 / h
+    c_over_h = c * h_inv
     finite_lower, finite_upper = np.isfinite(lower), np.isfinite(upper)
     has_upper = bool(finite_upper.any())            # not for eq 3.31: half the set work saved
     at_lower = at_lower & finite_lower
     at_upper = at_upper & finite_upper & ~at_lower
     free = ~(at_lower | at_upper)
     schur = (C * np.where(free, h_inv, 0.0)[:, None, :]) @ C.transpose(0, 2, 1)
-    y, u, alpha = np.zeros((n, k)), -c * h_inv, 1.0
+    y, u, alpha = np.zeros((n, k)), -c_over_h, 1.0
     settled = np.zeros(n, dtype=bool)
     iterations = np.zeros(n, dtype=int)
     for iteration in range(_NEWTON_MAX_ITERATIONS):
         if iteration < _UNDAMPED_ITERATIONS:
             x_bound = np.where(at_lower, lower, np.where(at_upper, upper, 0.0) if has_upper else 0.0)
-            y = _solve_many(schur, -(C @ np.where(free, c * h_inv, -x_bound)[:, :, None])[..., 0] - d)
+            y = _solve_many(schur, -(C @ np.where(free, c_over_h, -x_bound)[:, :, None])[..., 0] - d)
         else:
             gradient = (C @ np.clip(u, lower, upper)[:, :, None])[..., 0] - d
             step = np.where(settled[:, None], 0.0, _solve_many(schur, gradient, 1e-12))
@@ -149,7 +150,7 @@ def newton_qp(h: Array, c: Array, C: Array, d: Array, lower: Array, upper: Array
                 # no ascent after 30 halvings (a step spoilt by rounding): the frame stays where it is
                 alpha = np.where(short, np.where(alpha > 2.0**-_BACKTRACKS, 0.5 * alpha, 0.0), alpha)
             y = y + alpha[:, None] * step
-        u = -(c + (y[:, None, :] @ C)[:, 0]) * h_inv     # Cᵀy afresh after each step: no rounding builds up
+        u = -(y[:, None, :] @ C)[:, 0] * h_inv - c_over_h     # Cᵀy afresh after each step: no rounding builds up
         new_lower = finite_lower & (u < lower)
         new_upper = finite_upper & (u > upper) if has_upper else at_upper
         same = (new_lower == at_lower).all(axis=1) & ((new_upper == at_upper).all(axis=1) if has_upper else True)
