@@ -33,7 +33,7 @@ def held(ev, exertion, load):
     problems, per_unit, _ = load_problem(ev, exertion)
     b = problems.b_Nm[0] + load * per_unit
     res = solve("static_optimization", problems.A_m[0], b, max_force_N=problems.force_active_N[0],
-                              passive_force_N=problems.force_passive_N[0], bounds=(0.0, 1.0))
+                passive_force_N=problems.force_passive_N[0], bounds=(0.0, 1.0))
     return res.solved
 
 

@@ -90,7 +90,8 @@ def kkt_residuals_batch(gradient: Array, C: Array, d: Array, lower: Array, upper
         balance = np.abs((C @ x[:, :, None])[..., 0] - d).max(axis=1) / moment_scale
         violation = np.maximum(np.maximum(lower - x, x - upper).max(axis=1), 0.0)
         cap = 1.0 + x_abs
-        products = np.maximum(-z, 0.0) * np.clip(x - lower, 0.0, cap) + np.maximum(z, 0.0) * np.clip(upper - x, 0.0, cap)
+        products = (np.maximum(-z, 0.0) * np.clip(x - lower, 0.0, cap)
+                    + np.maximum(z, 0.0) * np.clip(upper - x, 0.0, cap))
         out = np.stack([np.abs(gradient + cty + z).max(axis=1) / dual_scale, np.maximum(balance, violation / x_scale),
                         products.max(axis=1) / (dual_scale * x_scale)], axis=1)
     out[~finite] = np.inf

@@ -111,10 +111,10 @@ class SolverResult:
 
     @classmethod
     def failed(cls, solver: str, n: int, k: int, m: int, gain: bool) -> SolverResult:
-        nan = np.full((n, m), np.nan)
-        return cls(solver, np.full(n, "failed", dtype=object), nan.copy() if gain else None, nan, np.full((n, k), np.nan),
-                   np.full(n, np.nan), np.zeros(n, dtype=int), np.zeros(n, dtype=int), np.full((n, 3), np.nan),
-                   np.full((n, k), np.nan))
+        def nan(*shape: int) -> Array:
+            return np.full(shape, np.nan)
+        return cls(solver, np.full(n, "failed", dtype=object), nan(n, m) if gain else None, nan(n, m), nan(n, k),
+                   nan(n), np.zeros(n, dtype=int), np.zeros(n, dtype=int), nan(n, 3), nan(n, k))
 
     def write(self, frames: Any, program: Program, solution: Solution) -> None:
         """``frames`` (an index, or indices with a leading axis everywhere) at a verified solution."""
