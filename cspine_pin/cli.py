@@ -20,6 +20,7 @@ from .files import write_atomically
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
 from .io import EMG_UNIT_OPTIONS
 from .names import HELMETS, SEXES, SUMMARY_COLUMNS
+from .solve.optimization import SOLVERS
 
 class UsageError(CspinePinError):
     """A command line that argparse cannot parse."""
@@ -116,7 +117,7 @@ def read_run_trial(args: argparse.Namespace):
                    angles_rate=args.angles_rate, angles_columns=args.angles_columns, emg_rate=args.emg_rate,
                    emg_channels=args.emg_channels, emg_units=args.emg_units, exclude_channels=args.exclude_channel,
                    helmet=args.helmet, percentile=args.percentile, sex=args.sex,
-                   emg_required=not args.solver.startswith("static_optimization"))
+                   emg_required=SOLVERS[args.solver].needs_emg)
     try:
         return read_trial_files(**options)
     except InvalidInputError as exc:

@@ -138,7 +138,7 @@ def warm_up(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -
 
 def read_trial(spec: TrialSpec, solver: str = "emg_assisted") -> Trial:
     """The Trial of a manifest row (:func:`~cspine_pin.io.manifest.load_trial`); EMG unless ``solver`` needs none."""
-    return load_trial(spec, emg_required=not solver.startswith("static_optimization"))
+    return load_trial(spec, emg_required=SOLVERS[solver].needs_emg)
 
 
 def _check_window(spec: TrialSpec, trial: Trial) -> None:
@@ -357,8 +357,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     manifest = manifest if isinstance(manifest, Manifest) else read_manifest(manifest, solvers=SOLVERS)
     settings = RunSettings(solver, undriven, undriven_value, exact, dict(solver_options))
     for spec in manifest:
-        if spec.emg is None and spec.c3d is None and not settings.for_trial(spec)["solver"].startswith(
-                "static_optimization"):
+        if spec.emg is None and spec.c3d is None and SOLVERS[settings.for_trial(spec)["solver"]].needs_emg:
             raise InvalidInputError(location(manifest.path, spec.line, "emg", spec.trial),
                                     f"required by solver {settings.for_trial(spec)['solver']} (without EMG use "
                                     "solver static_optimization)")

@@ -21,7 +21,7 @@ import numpy as np
 
 from ...emg import EmgMap, mve_peaks
 from ...exceptions import ConvergenceError, InvalidInputError
-from ...solve.optimization import Workspace
+from ...solve.kernel import Workspace
 from .emg import EmgSynthesis
 from .markers import MarkerSynthesis
 from .models import SubjectModels

@@ -33,7 +33,8 @@ from ...emg import EmgMap
 from ...exceptions import ConvergenceError, InvalidInputError
 from ...model.kinematics import posture_from_angles
 from ...pipeline import FrameProblem
-from ...solve.optimization import SolverResult, Workspace, static_optimization
+from ...solve.kernel import Workspace
+from ...solve.optimization import SolverResult, solve
 from .models import SubjectModels
 from .protocol import POSTURES, check_helmet, check_posture
 
@@ -76,14 +77,14 @@ class _Unsolved:
 def _static(A: np.ndarray, b: np.ndarray, f_max: np.ndarray, passive: np.ndarray, lower: np.ndarray,
             upper: np.ndarray, workspace: Workspace, soft: bool) -> SolverResult | _Unsolved:
     """Static optimisation of one frame with activation bounds [lower, upper]: warm, then cold, then BVLS."""
-    args = (A, b, None, f_max)
-    options = dict(passive_force_N=passive, bounds=(lower, upper), soft=soft)
+    args = ("static_optimization", A, b)
+    options = dict(max_force_N=f_max, passive_force_N=passive, bounds=(lower, upper), soft=soft)
     try:
-        return static_optimization(*args, workspace=workspace, **options)
+        return solve(*args, workspace=workspace, **options)
     except ConvergenceError:
         pass
     try:
-        return static_optimization(*args, workspace=None, **options)
+        return solve(*args, workspace=None, **options)
     except ConvergenceError:
         pass
     # the truth of a frame no solver finishes (seen at ext30 with a helmet: phase 1's KKT check
