@@ -30,12 +30,12 @@ from .files import write_atomically
 from .anatomy.anatomy import Anatomy
 from .model.dynamics import InverseDynamics
 from .model.neck import NeckModel
+from .names import COMPONENTS
 from .anatomy.paths import finite_difference_jacobian
 from .anatomy.tissues import muscle_force_N
 from .exceptions import InvalidInputError
 from .solve.optimization import SOLVERS, Solver
 
-COMPONENTS: tuple[str, ...] = ("compression", "ap_shear", "ml_shear")
 #: How NeckEvaluator computes the paths' Jacobians ∂ℓ/∂q.
 JACOBIANS: tuple[str, ...] = ("analytic", "finite_difference")
 
@@ -44,13 +44,13 @@ JACOBIANS: tuple[str, ...] = ("analytic", "finite_difference")
 class FrameProblem:
     """Everything one frame's solve needs and what turns its forces into loads.
 
-    A_m (24 × E_m): moment arms of the muscle elements on the rotary DOF (N·m per N);
+    A_muscle (24 × E_m): moment arms of the muscle elements on the rotary DOF (N·m per N);
     b_Nm (24,): the moment the muscles must supply; force_active_N, force_passive_N (E_m,):
     EMG-predicted Hill forces; f_max_N (E_m,); ligament_force_N (E_l,); disc_moment_Nm (discs, 3);
     tau (48,): RNEA; the translational parts are kept for the bone-on-bone load.
     """
 
-    A_m: np.ndarray
+    A_muscle: np.ndarray
     b_Nm: np.ndarray
     force_active_N: np.ndarray
     force_passive_N: np.ndarray
@@ -58,7 +58,7 @@ class FrameProblem:
     ligament_force_N: np.ndarray
     disc_moment_Nm: np.ndarray
     tau: np.ndarray
-    P_m: np.ndarray
+    P_muscle: np.ndarray
     ligament_trans_N: np.ndarray
 
     @property
@@ -95,11 +95,11 @@ class NeckEvaluator:
         self.rot = model.rotational_index.ravel()
         self.trans = model.translational_index.ravel()
         a = self.anatomy
-        self.n_m = a.n_muscle_elements if muscles else 0
-        self.n_l = a.n_ligament_elements if ligaments else 0
-        self.m_slice = a.muscle_slice()
-        self.l_slice = a.ligament_slice()
-        self.rest_m = a.rest_length_m[self.m_slice]
+        self.n_muscle = a.n_muscle_elements if muscles else 0
+        self.n_ligament = a.n_ligament_elements if ligaments else 0
+        self.muscle_slice = a.muscle_slice()
+        self.ligament_slice = a.ligament_slice()
+        self.rest_length_m = a.rest_length_m[self.muscle_slice]
         self.f_max = a.muscles.element_f_max_N
         self.path_data = a.paths.create_data()
 
@@ -143,9 +143,9 @@ class NeckEvaluator:
             length, vel = batch.length_m, batch.velocity_m_s
             jacobian, transpose_product = batch.jacobian, batch.transpose_product
         tau_tissue = np.zeros_like(tau)
-        if self.use_ligaments and self.n_l:
-            f_l = a.ligaments.law.force_N(length[:, self.l_slice])
-            jtf = transpose_product(f_l, self.l_slice)
+        if self.use_ligaments and self.n_ligament:
+            f_l = a.ligaments.law.force_N(length[:, self.ligament_slice])
+            jtf = transpose_product(f_l, self.ligament_slice)
             tau_tissue -= jtf
             lig_trans = jtf[:, self.trans]
         else:
@@ -156,11 +156,11 @@ class NeckEvaluator:
         if self.use_discs:
             tau_tissue[:, a.disc_index.ravel()] += disc.reshape(n, -1)
         b = tau[:, self.rot] - tau_tissue[:, self.rot]
-        if self.use_muscles and self.n_m:
-            act, pas = muscle_force_N(activation, length[:, self.m_slice], vel[:, self.m_slice],
-                                      self.rest_m, self.f_max, a.hill)
-            A = -jacobian(self.m_slice, self.rot).transpose(0, 2, 1)
-            P = jacobian(self.m_slice, self.trans)
+        if self.use_muscles and self.n_muscle:
+            act, pas = muscle_force_N(activation, length[:, self.muscle_slice], vel[:, self.muscle_slice],
+                                      self.rest_length_m, self.f_max, a.hill)
+            A = -jacobian(self.muscle_slice, self.rot).transpose(0, 2, 1)
+            P = jacobian(self.muscle_slice, self.trans)
         else:
             act = pas = np.zeros((n, 0))
             A = np.zeros((n, len(self.rot), 0))
@@ -169,7 +169,7 @@ class NeckEvaluator:
 
     def joint_loads_N(self, problem: FrameProblem, muscle_force_N: np.ndarray) -> np.ndarray:
         """(8, 3) compression, AP shear, ML shear per level, top to bottom (eq 3.28, DESIGN.md signs)."""
-        tau, P, f = problem.tau, problem.P_m, np.asarray(muscle_force_N)
+        tau, P, f = problem.tau, problem.P_muscle, np.asarray(muscle_force_N)
         if tau.ndim == 2:                       # a batch of frames (from :meth:`frames`)
             c = tau[:, self.trans] + np.einsum("nem,ne->nm", P, f) + problem.ligament_trans_N
         else:
@@ -297,22 +297,22 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                                 external_frame=trial.external_frame)
     t = anat.muscles
     muscle_names = list(dict.fromkeys(t.names))
-    n_m = ev.n_m
-    if n_m and trial.emg is not None:
+    n_muscle = ev.n_muscle
+    if n_muscle and trial.emg is not None:
         groups = dict(zip(t.names, t.groups))
         ma = trial.muscle_activation(muscle_names, activation_model, undriven=undriven, undriven_value=undriven_value,
                                      exclude_channels=exclude_channels, groups=groups)
         act = ev.element_activation(ma.muscles, ma.sides, np.clip(ma.activation, 0.0, 1.0))
     else:
-        if n_m and SOLVERS[solver].needs_emg:
+        if n_muscle and SOLVERS[solver].needs_emg:
             raise InvalidInputError("emg", f"solver {solver} needs EMG; trial {trial.name!r} has none "
                                            "(use static_optimization)")
-        act = np.zeros((n, n_m))
-    qp = Solver(solver, **solver_options) if n_m else None
-    n_l = anat.n_ligament_elements
+        act = np.zeros((n, n_muscle))
+    qp = Solver(solver, **solver_options) if n_muscle else None
+    n_ligament = anat.n_ligament_elements
     out = {k: np.full(s, np.nan) for k, s in {
-        "joint_load_N": (n, 8, 3), "emg_force_N": (n, n_m), "gained_force_N": (n, n_m), "gain": (n, n_m),
-        "ligament_force_N": (n, n_l), "disc_moment_Nm": (n, len(anat.disc_levels), 3),
+        "joint_load_N": (n, 8, 3), "emg_force_N": (n, n_muscle), "gained_force_N": (n, n_muscle), "gain": (n, n_muscle),
+        "ligament_force_N": (n, n_ligament), "disc_moment_Nm": (n, len(anat.disc_levels), 3),
         "moment_residual_Nm": (n, 24)}.items()}
     status = np.empty(n, dtype=object)
     bar = None
@@ -323,7 +323,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
     for start in range(0, n, chunk):
         sl = slice(start, min(start + chunk, n))
         batch = ev.frames(q[sl], v[sl], loads.tau[sl], act[sl])
-        f_m = np.zeros((sl.stop - start, n_m))
+        f_m = np.zeros((sl.stop - start, n_muscle))
         emg_force = batch.force_N
         if qp is None:
             # no muscles: the tissues and gravity balance or they do not
@@ -332,7 +332,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
             status[sl] = np.where(np.abs(residual).max(axis=1) < 1e-6, "solved", "infeasible")
         else:
             # the chunk's frames together, each warm-started from its neighbours (Solver.solve_batch)
-            res = qp.solve_batch(batch.A_m, batch.b_Nm, force_N=emg_force, max_force_N=batch.f_max_N,
+            res = qp.solve_batch(batch.A_muscle, batch.b_Nm, force_N=emg_force, max_force_N=batch.f_max_N,
                                  passive_force_N=batch.force_passive_N)
             f_m[:] = res.force_N
             status[sl] = res.status
@@ -353,7 +353,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
     out["joint_load_N"][~solved] = np.nan           # an unsolved frame's load is never reported as solved
     muscle_ids = [f"{m}_{s}" for m, s in zip(t.names, t.sides)]
     median_gain = np.full(len(muscle_ids), np.nan)
-    if n_m and solved.any():
+    if n_muscle and solved.any():
         g = out["gain"][solved]
         for mi in range(len(muscle_ids)):
             cols = np.flatnonzero(t.element_muscle == mi)
@@ -381,7 +381,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
             "max_moment_residual_Nm": (("time",), np.max(np.abs(out["moment_residual_Nm"]), axis=1)),
         },
         coords={"time": trial.time_s, "level": levels, "component": list(COMPONENTS), "axis": ["x", "y", "z"],
-                "rot_dof": rot_names, "muscle_element": list(t.element_names[:n_m]),
+                "rot_dof": rot_names, "muscle_element": list(t.element_names[:n_muscle]),
                 "muscle": muscle_ids, "ligament_element": list(anat.ligaments.element_names),
                 "disc": list(anat.disc_levels), "rotation": ["flexion", "lateral_bending", "axial_rotation"]},
         attrs={"solver": solver, "trial": trial.name, "model": repr(model), "helmet": model.helmet,

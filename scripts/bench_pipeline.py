@@ -60,12 +60,12 @@ def stages(model: NeckModel, frames: int, solver: str, undriven: tuple[str, floa
     batches = timed("paths_and_tissues", lambda: [ev.frames(q[c], v[c], tau[c], act[c]) for c in chunks])
     qp = Solver(solver)
     per_frame = np.empty(frames)
-    forces = np.empty((frames, ev.n_m))
+    forces = np.empty((frames, ev.n_muscle))
     solved = 0
     for c, batch in zip(chunks, batches):
         for k, i in enumerate(range(c.start, c.stop)):
             start = time.perf_counter()
-            res = qp.solve(batch.A_m[k], batch.b_Nm[k], force_N=batch.force_N[k], max_force_N=batch.f_max_N,
+            res = qp.solve(batch.A_muscle[k], batch.b_Nm[k], force_N=batch.force_N[k], max_force_N=batch.f_max_N,
                            passive_force_N=batch.force_passive_N[k])
             per_frame[i] = time.perf_counter() - start
             forces[i] = res.force_N

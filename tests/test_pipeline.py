@@ -20,7 +20,8 @@ from cspine_pin.model.dynamics import InverseDynamics
 from cspine_pin.io import thesis_emg_channels, trial_from_c3d, write_trial_c3d
 from cspine_pin.model.kinematics import posture_from_angles, rates
 from cspine_pin.model.neck import GRAVITY_M_S2
-from cspine_pin.pipeline import COMPONENTS, NeckEvaluator, TrialResult, run_trial
+from cspine_pin.names import COMPONENTS
+from cspine_pin.pipeline import NeckEvaluator, TrialResult, run_trial
 from cspine_pin.anatomy.tissues import active_force_length, force_velocity
 
 from conftest import build
@@ -112,7 +113,7 @@ def test_kkt_conditions_hold_on_every_solved_frame(motion):
     assert ds["solved"].all(), "the motion trial balances at every frame with the 2 % undriven rule"
     solver = opt.Solver("emg_assisted")        # the same warm-started sequence run_trial solves
     for i, p in enumerate(problems):
-        res = solver.solve(p.A_m, p.b_Nm, force_N=p.force_N, passive_force_N=p.force_passive_N)
+        res = solver.solve(p.A_muscle, p.b_Nm, force_N=p.force_N, passive_force_N=p.force_passive_N)
         assert res.status == "solved"
         # run_trial solved these same problems
         np.testing.assert_allclose(res.gain, ds["gain"].values[i], atol=1e-9)
@@ -123,14 +124,14 @@ def test_kkt_conditions_hold_on_every_solved_frame(motion):
         # min Σ F (1 − g)² s.t. A (g ∘ F) = b, g ≥ 0:  2F(g − 1) + Fᵀ∘(Aᵀy) + z = 0, z ≤ 0, z g = 0
         g, y, F = res.gain, res.moment_multiplier, p.force_N
         gradient = 2 * F * (g - 1)
-        z = -(gradient + F * (p.A_m.T @ y))
+        z = -(gradient + F * (p.A_muscle.T @ y))
         scale = max(1.0, np.abs(gradient).max())
         free = g > 1e-7
         assert np.abs(z[free]).max() / scale < KKT_TOLERANCE
         assert np.all(z[~free] / scale < KKT_TOLERANCE)
         assert np.abs(g * z).max() / scale < KKT_TOLERANCE
         assert np.all(g >= 0)
-        assert np.abs(p.A_m @ (g * F) - p.b_Nm).max() < MOMENT_TOLERANCE_NM
+        assert np.abs(p.A_muscle @ (g * F) - p.b_Nm).max() < MOMENT_TOLERANCE_NM
 
 
 def test_kkt_conditions_hold_with_upper_bounds_binding(neck, ev, pushed):
@@ -138,7 +139,7 @@ def test_kkt_conditions_hold_with_upper_bounds_binding(neck, ev, pushed):
     solver = opt.Solver("emg_assisted", bounds=(0.0, 5.0))
     binding = 0
     for i, p in enumerate(frame_problems(neck, ev, trial, **UNDRIVEN)):
-        res = solver.solve(p.A_m, p.b_Nm, force_N=p.force_N, passive_force_N=p.force_passive_N)
+        res = solver.solve(p.A_muscle, p.b_Nm, force_N=p.force_N, passive_force_N=p.force_passive_N)
         assert res.status == result.dataset["status"].values[i]
         if res.solved:
             assert res.kkt.max() < KKT_TOLERANCE
@@ -168,21 +169,21 @@ def test_static_optimization_forces_come_back_through_emg_assisted(neck, ev):
     q = neck.posture(flexion=15.0, lateral_bending=5.0, axial_rotation=10.0)
     v = (neck.posture(flexion=15.4, lateral_bending=5.0, axial_rotation=10.0) - q) * RATE_HZ   # 20°/s flexing
     tau = ev.dynamics.compute(q, v, np.zeros_like(q)).tau[0]
-    passive = ev.frame(q, v, tau, np.zeros(ev.n_m))
-    so = opt.solve("static_optimization", passive.A_m, passive.b_Nm, max_force_N=passive.f_max_N,
+    passive = ev.frame(q, v, tau, np.zeros(ev.n_muscle))
+    so = opt.solve("static_optimization", passive.A_muscle, passive.b_Nm, max_force_N=passive.f_max_N,
                    passive_force_N=passive.force_passive_N)
     assert so.solved
     # the activations that make those forces: a = f_active / (F_max f_l(ℓ/ℓ₀) f_v(−ℓ̇/ℓ₀)), eq 3.14-3.17
     state = ev.anatomy.paths.evaluate(ev.path_data, q, v)
-    length, velocity = state.length_m[ev.m_slice], state.velocity_m_s[ev.m_slice]
+    length, velocity = state.length_m[ev.muscle_slice], state.velocity_m_s[ev.muscle_slice]
     hill = ev.anatomy.hill
-    f_l = active_force_length(length / ev.rest_m, hill)
-    f_v = force_velocity(-velocity / ev.rest_m, hill)
+    f_l = active_force_length(length / ev.rest_length_m, hill)
+    f_v = force_velocity(-velocity / ev.rest_length_m, hill)
     assert np.any(np.abs(f_v - 1) > 1e-3), "the posture moves: the force-velocity factor enters"
     activation = (so.force_N - passive.force_passive_N) / (passive.f_max_N * f_l * f_v)
     problem = ev.frame(q, v, tau, activation)
     np.testing.assert_allclose(problem.force_N, so.force_N, rtol=1e-9, atol=1e-9)
-    emg = opt.solve("emg_assisted", problem.A_m, problem.b_Nm, force_N=problem.force_N,
+    emg = opt.solve("emg_assisted", problem.A_muscle, problem.b_Nm, force_N=problem.force_N,
                     passive_force_N=problem.force_passive_N)
     assert emg.solved
     np.testing.assert_allclose(emg.gain, 1.0, atol=1e-3)
@@ -201,7 +202,7 @@ def test_moment_residual_is_below_a_micronewton_metre_on_every_rotary_dof(motion
     assert np.abs(stored).max() < MOMENT_TOLERANCE_NM
     # the stored residual is the true one, of the forces reported
     for i, p in enumerate(problems):
-        true = p.A_m @ ds["gained_force_N"].values[i] - p.b_Nm
+        true = p.A_muscle @ ds["gained_force_N"].values[i] - p.b_Nm
         np.testing.assert_allclose(stored[i], true, atol=1e-9)
 
 
@@ -251,7 +252,7 @@ def test_infeasible_frames_are_reported_never_solved(pushed, ev):
     assert np.all(ds["max_moment_residual_Nm"].values[6:] > 1.0)                    # N·m: far out of reach
     # the stored residual is the minimal one (unique): the reference's bounded least squares
     p = frame_problems(ev.neck, ev, trial, **UNDRIVEN)[-1]
-    ref = opt.solve("emg_assisted_reference", p.A_m, p.b_Nm, force_N=p.force_N, bounds=(0.0, 5.0))
+    ref = opt.solve("emg_assisted_reference", p.A_muscle, p.b_Nm, force_N=p.force_N, bounds=(0.0, 5.0))
     assert ref.status == "infeasible"
     np.testing.assert_allclose(ds["moment_residual_Nm"].values[-1], ref.moment_residual_Nm, atol=1e-5)
 

@@ -32,7 +32,7 @@ def held(ev, exertion, load):
     """Whether ProxSuite's static optimisation (a ∈ [0, 1]) balances every level under ``load``."""
     problems, per_unit, _ = load_problem(ev, exertion)
     b = problems.b_Nm[0] + load * per_unit
-    res = solve("static_optimization", problems.A_m[0], b, max_force_N=problems.force_active_N[0],
+    res = solve("static_optimization", problems.A_muscle[0], b, max_force_N=problems.force_active_N[0],
                 passive_force_N=problems.force_passive_N[0], bounds=(0.0, 1.0))
     return res.solved
 
@@ -51,7 +51,7 @@ def test_the_activations_balance_every_level_at_the_maximum(ev, table, exertion)
     r = table[exertion]
     problems, per_unit, _ = load_problem(ev, exertion)
     force = problems.force_passive_N[0] + problems.force_active_N[0] * r.element_activation
-    residual = problems.A_m[0] @ force - (problems.b_Nm[0] + r.load * per_unit)
+    residual = problems.A_muscle[0] @ force - (problems.b_Nm[0] + r.load * per_unit)
     assert np.abs(residual).max() < 1e-6
     assert r.element_activation.min() >= -1e-9 and r.element_activation.max() <= 1 + 1e-9
 

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ModelBuildError
+from ..names import SIDES
 from ..model.neck import LEVEL_CHILD, LEVEL_PARENT, NeckModel
 from .paths import PathPoint, PathSet
 from ..model.range_of_motion import LEVELS
@@ -25,7 +26,6 @@ from ..resources import FrozenDict, anatomy as load_yaml
 from ..model.scaling import SEGMENTS
 from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length, max_isometric_force_N
 
-SIDES = ("left", "right")
 #: Pinocchio body joint of each segment in the fixed-base model (T1 is the root body).
 SEGMENT_JOINT = {"T1": "universe", **{seg: f"{lvl.replace('-', '_')}_axial_rotation"
                                       for lvl, seg in LEVEL_CHILD.items()}}
@@ -178,10 +178,10 @@ class Anatomy:
         if np.any(self.rest_length_m <= 1e-4):
             bad = self.paths.names[int(np.argmin(self.rest_length_m))]
             raise ModelBuildError(f"element {bad} has a neutral length under 0.1 mm")
-        n_m = self.muscles.n_elements
+        n_muscle = self.muscles.n_elements
         lig = self.ligaments.law
         self.ligaments = dataclasses.replace(
-            self.ligaments, law=dataclasses.replace(lig, slack_length_m=1.05 * self.rest_length_m[n_m:]))
+            self.ligaments, law=dataclasses.replace(lig, slack_length_m=1.05 * self.rest_length_m[n_muscle:]))
         self._load_discs()
 
     # --- loading ---------------------------------------------------------------------------

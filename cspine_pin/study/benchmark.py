@@ -92,7 +92,7 @@ def benchmark(frames: int = 500, reference_frames: int = BENCH_REFERENCE_FRAMES,
     fps, ref_fps = frames / elapsed, reference_frames / ref_elapsed
     return {
         "frames_per_s": fps, "reference_frames_per_s": ref_fps, "speedup": fps / ref_fps,
-        "muscle_elements": fast.n_m, "ligament_elements": fast.n_l,
+        "muscle_elements": fast.n_muscle, "ligament_elements": fast.n_ligament,
         "ms_per_frame": 1e3 / fps, "reference_ms_per_frame": 1e3 / ref_fps,
         "frames": frames, "reference_frames": reference_frames, "solver": solver,
         "undriven": rule, "undriven_value": value, "solved_fraction": result.solved_fraction,

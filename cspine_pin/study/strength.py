@@ -98,7 +98,7 @@ def load_problem(evaluator: NeckEvaluator, exertion: str) -> tuple[FrameProblem,
         p = np.asarray(point, dtype=float) * np.asarray(neck.scale_factors["skull"], dtype=float)
         loads = evaluator.dynamics.compute(q, zero, zero, external_force_N=unit, external_point_in_skull_m=p,
                                            external_frame="skull")
-    problems = evaluator.frames(q, zero, loads.tau, np.ones((2, evaluator.n_m)))
+    problems = evaluator.frames(q, zero, loads.tau, np.ones((2, evaluator.n_muscle)))
     per_unit = problems.b_Nm[1] - problems.b_Nm[0]
     # what the neck must add at each centre to hold the unit load (= minus the load's moment about it)
     moment = loads.moment_Nm[1] - loads.moment_Nm[0]
@@ -119,7 +119,7 @@ def isometric_strength(model: NeckModel, exertion: str, *, evaluator: NeckEvalua
         raise InvalidInputError("floor", f"must lie in [0, 1), got {floor!r}")
     ev = evaluator or NeckEvaluator(model)
     problems, per_unit, unit_moment = load_problem(ev, exertion)
-    A, b0 = problems.A_m[0], problems.b_Nm[0]
+    A, b0 = problems.A_muscle[0], problems.b_Nm[0]
     capacity, passive = problems.force_active_N[0], problems.force_passive_N[0]
     n = A.shape[1]
     # variables [a (n), F]; equality A C a - F (b1 - b0) = b0 - A F_passive

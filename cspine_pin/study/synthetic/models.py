@@ -48,7 +48,7 @@ class SubjectModels:
         ev = self.evaluator(helmet)
         loads = ev.dynamics.compute(q, v, a, trunk_rotation=thorax_rotation, external_force_N=force_N,
                                     external_point_in_skull_m=point_in_skull_m, external_frame="skull")
-        return ev.frames(q, v, loads.tau, np.ones((len(q), ev.n_m)))
+        return ev.frames(q, v, loads.tau, np.ones((len(q), ev.n_muscle)))
 
     def __repr__(self) -> str:
         built = ", ".join(self._models) or "none yet"

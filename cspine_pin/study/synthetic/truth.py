@@ -139,7 +139,7 @@ class KnownSolution:
                      soft: bool) -> SolverResult | _Unsolved:
         """Frame k's static optimisation with every element at least at its floor."""
         upper = problem.force_active_N[k] / problem.f_max_N
-        return _static(problem.A_m[k], b, problem.f_max_N, problem.force_passive_N[k], self._floor * upper, upper,
+        return _static(problem.A_muscle[k], b, problem.f_max_N, problem.force_passive_N[k], self._floor * upper, upper,
                        workspace, soft)
 
     def frame(self, problem: FrameProblem, k: int = 0, b: np.ndarray | None = None,
@@ -149,7 +149,7 @@ class KnownSolution:
         ``force_active_N`` is F_max f_L f_V, the active force at a = 1, so a = (f − F_passive) /
         capacity inverts the Hill law and a ≤ 1 is the bound f ≤ F_passive + capacity.
         """
-        A, passive, capacity, f_max = (problem.A_m[k], problem.force_passive_N[k], problem.force_active_N[k],
+        A, passive, capacity, f_max = (problem.A_muscle[k], problem.force_passive_N[k], problem.force_active_N[k],
                                        problem.f_max_N)
         b = problem.b_Nm[k] if b is None else b
         workspace = Workspace() if workspace is None else workspace
@@ -166,7 +166,7 @@ class KnownSolution:
                 force_N: np.ndarray | None, point_m: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(element activation (n, E_m), status (n,)) of the truth on n frames (each solved)."""
         n = len(q)
-        act = np.empty((n, self.models.evaluator(helmet).n_m))
+        act = np.empty((n, self.models.evaluator(helmet).n_muscle))
         status = np.empty(n, dtype=object)
         workspace = Workspace()
         for start in range(0, n, BATCH_FRAMES):
@@ -227,7 +227,7 @@ class KnownSolution:
         A f − b (N·m) of the first stage of :meth:`frame`, solved soft; zeros where it balances."""
         _, problem = self._held(posture, helmet, thorax_rotation)
         solution = self._first_stage(problem, 0, problem.b_Nm[0], Workspace(), soft=True)
-        residual = problem.A_m[0] @ solution.force_N - problem.b_Nm[0]
+        residual = problem.A_muscle[0] @ solution.force_N - problem.b_Nm[0]
         residual[np.abs(residual) < 1e-6] = 0.0            # the solvers' moment tolerance: balanced
         return residual.reshape(len(self.models.model(helmet).levels), 3)
 
