@@ -8,23 +8,28 @@ written).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
+from .anatomy import Anatomy, capacity_Nm, muscle_summary
+from .emg import UNDRIVEN_RULES, validate_undriven
+from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError, UsageError
 from .files import write_atomically
-from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError
-from .io import EMG_UNIT_OPTIONS
+from .io import EMG_UNIT_OPTIONS, read_trial_files
+from .model import NeckModel
 from .names import HELMETS, SEXES, SUMMARY_COLUMNS
+from .pipeline import NeckEvaluator, run_trial
 from .solve.optimization import SOLVERS
-
-class UsageError(CspinePinError):
-    """A command line that argparse cannot parse."""
-
+from .study.batch import run_batch
+from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
+from .study.demo import report, run_demo
+from .study.strength import EXERTIONS, strength_table
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (files.write_atomically)."""
@@ -32,8 +37,6 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def _urdf(args: argparse.Namespace) -> int:
-    from .model.neck import NeckModel
-
     model = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
     write_atomic(Path(args.out), model.urdf)
     print(f"{model}\nwrote {args.out}")
@@ -41,11 +44,6 @@ def _urdf(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    import json
-
-    from .anatomy.anatomy import Anatomy, capacity_Nm, muscle_summary
-    from .model.neck import NeckModel
-
     neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
     anat = Anatomy(neck)
     muscles = muscle_summary(anat)
@@ -66,9 +64,6 @@ def _info(args: argparse.Namespace) -> int:
     if args.moment_arms:
         info["capacity_Nm"] = capacity_Nm(anat)
     if args.strength:
-        from .pipeline import NeckEvaluator
-        from .study.strength import EXERTIONS, strength_table
-
         table = strength_table(neck, evaluator=NeckEvaluator(neck, anat))
         info["strength"] = {e: {"load": r.load, "unit": "N" if EXERTIONS[e][1] is not None else "N·m",
                                 "moment_Nm": r.moment_Nm, "limiting_levels": list(r.limiting_levels)}
@@ -111,8 +106,6 @@ def _info(args: argparse.Namespace) -> int:
 # --- cspine run ------------------------------------------------------------------------------------
 def read_run_trial(args: argparse.Namespace):
     """The trial of ``cspine run`` (:func:`cspine_pin.io.read_trial_files`); errors name the options."""
-    from .io import read_trial_files
-
     options = dict(c3d=args.c3d, neutral=args.neutral, angles=args.angles, emg=args.emg, mve=args.mve,
                    angles_rate=args.angles_rate, angles_columns=args.angles_columns, emg_rate=args.emg_rate,
                    emg_channels=args.emg_channels, emg_units=args.emg_units, exclude_channels=args.exclude_channel,
@@ -128,8 +121,6 @@ def read_run_trial(args: argparse.Namespace):
 
 
 def _undriven(args: argparse.Namespace) -> tuple[str | None, float | None]:
-    from .emg import validate_undriven
-
     rule, value = args.undriven, args.undriven_value
     if value is not None:
         if rule is None:
@@ -171,10 +162,6 @@ def _unsolved_message(result) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .model.neck import NeckModel
-    from .solve.optimization import SOLVERS
-    from .pipeline import run_trial
-
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InvalidInputError("--out", f"{out} exists and is not a directory")
@@ -203,8 +190,6 @@ def _run(args: argparse.Namespace) -> int:
 
 # --- cspine bench ----------------------------------------------------------------------------------
 def _bench(args: argparse.Namespace) -> int:
-    import json
-
     if not one_thread():
         # BLAS fixes its thread count when it loads, and numpy is loaded: measure in a fresh interpreter
         argv = ["bench", "--frames", str(args.frames), "--reference-frames", str(args.reference_frames)]
@@ -242,9 +227,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _run_parser(sub) -> None:
-    from .emg import UNDRIVEN_RULES
-    from .solve.optimization import SOLVERS
-
     p = sub.add_parser("run", help="compression and shear at every level for one trial",
                        description="Read a trial (an angle file and an EMG file, or a C3D file), build the "
                                    "subject's model, solve every frame and write DIR/result.nc (every variable, "
@@ -296,8 +278,6 @@ def _run_parser(sub) -> None:
 
 # --- cspine batch ----------------------------------------------------------------------------------
 def _batch(args: argparse.Namespace) -> int:
-    from .study.batch import run_batch
-
     undriven, undriven_value = _undriven(args)
 
     def started(counts: dict[str, int]) -> None:
@@ -323,9 +303,6 @@ def _batch(args: argparse.Namespace) -> int:
 
 
 def _batch_parser(sub) -> None:
-    from .emg import UNDRIVEN_RULES
-    from .solve.optimization import SOLVERS
-
     p = sub.add_parser("batch", help="every trial of a manifest, in parallel on Dask",
                        description="Run every trial of a manifest (CSV, one row per trial: its files and "
                                    "conditions; see docs/manifest.md) on a local Dask cluster or a running "
@@ -360,8 +337,6 @@ def _batch_parser(sub) -> None:
 
 # --- cspine demo -----------------------------------------------------------------------------------
 def _demo(args: argparse.Namespace) -> int:
-    from .study.demo import report, run_demo
-
     result = run_demo(args.out, quick=args.quick, workers=args.workers, seed=args.seed,
                       progress=sys.stderr.isatty(), log=lambda line: print(line, flush=True))
     print()
@@ -434,8 +409,6 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"cspine: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    from threadpoolctl import threadpool_limits
-
     try:
         # the per-frame matrices are small: BLAS threads only contend (a 2-thread OpenBLAS made the
         # synthetic subject's solves several times slower); batch workers are pinned the same way

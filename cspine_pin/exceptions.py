@@ -26,3 +26,7 @@ class ModelBuildError(CspinePinError):
 
 class ConvergenceError(CspinePinError):
     """An iterative solve (inverse kinematics, optimisation) did not reach its tolerance."""
+
+
+class UsageError(CspinePinError):
+    """A command line that argparse cannot parse (the ``cspine`` command exits 2)."""
