@@ -25,15 +25,20 @@ import dataclasses
 from typing import Sequence
 
 import numpy as np
+import pandas as pd
+import xarray as xr
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
-from .files import write_atomically
 from .anatomy.anatomy import Anatomy
-from .model.dynamics import InverseDynamics
-from .model.neck import NeckModel
-from .names import COMPONENTS
 from .anatomy.paths import finite_difference_jacobian
 from .anatomy.tissues import muscle_force_N
 from .exceptions import InvalidInputError
+from .files import write_atomically
+from .model.dynamics import InverseDynamics
+from .model.kinematics import posture_from_angles, rates
+from .model.neck import NeckModel
+from .names import COMPONENTS
 from .solve.optimization import SOLVERS, Solver
 
 #: How NeckEvaluator computes the paths' Jacobians ∂ℓ/∂q.
@@ -204,7 +209,6 @@ class TrialResult:
         Returns a pandas DataFrame with columns level, compression_N, ap_shear_N, ml_shear_N,
         solved_fraction (of the window's frames).
         """
-        import pandas as pd
 
         ds = self.dataset
         if window is not None:
@@ -263,7 +267,6 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
             be the one asked for.
         jacobian: see ``NeckEvaluator``.
     """
-    from threadpoolctl import threadpool_limits
 
     # the frames' matrices are small (24 × 220): more BLAS threads would only contend
     with threadpool_limits(limits=1):
@@ -278,9 +281,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                activation_model: str, exclude_channels: Sequence[str], undriven: str | None,
                undriven_value: float | None, rom_tolerance_deg: float, muscles: bool, ligaments: bool, discs: bool,
                progress: bool, evaluator: NeckEvaluator | None, jacobian: str, **solver_options) -> TrialResult:
-    import xarray as xr
 
-    from .model.kinematics import posture_from_angles, rates
 
     if evaluator is not None and evaluator.jacobian != jacobian:
         raise InvalidInputError("jacobian", f"jacobian={jacobian!r} but the evaluator was built with "
@@ -317,7 +318,6 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
     status = np.empty(n, dtype=object)
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=n, desc=trial.name or "frames", unit="frame", leave=False)
     chunk = 50                                   # frames per batch: its arrays stay in cache
     for start in range(0, n, chunk):
