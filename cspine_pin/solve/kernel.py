@@ -71,13 +71,15 @@ class KKTResiduals:
 def kkt_residuals(gradient: Array, C: Array, d: Array, lower: Array, upper: Array, x: Array, y: Array,
                   z: Array) -> KKTResiduals:
     """``KKTResiduals`` of one problem at x with multipliers y, z; infinite if anything is not finite."""
-    return KKTResiduals(*map(float, kkt_residuals_batch(gradient[None], C[None], d[None], lower, upper, x[None],
-                                                        y[None], z[None])[0]))
+    return KKTResiduals(*map(float, kkt_residuals_batch(gradient, C, d, lower, upper, x, y, z)))
 
 
 def kkt_residuals_batch(gradient: Array, C: Array, d: Array, lower: Array, upper: Array, x: Array, y: Array,
                         z: Array) -> Array:
-    """(N, 3) stationarity, primal feasibility, complementarity of N problems (arrays with a frame axis)."""
+    """(N, 3) stationarity, primal feasibility, complementarity of N problems (arrays with a frame axis),
+    or (3,) of one (arrays without)."""
+    if x.ndim == 1:
+        return kkt_residuals_batch(gradient[None], C[None], d[None], lower, upper, x[None], y[None], z[None])[0]
     finite = np.isfinite(x).all(1) & np.isfinite(y).all(1) & np.isfinite(z).all(1) & np.isfinite(gradient).all(1)
     with np.errstate(invalid="ignore", over="ignore"):
         cty = (y[:, None, :] @ C)[:, 0]
@@ -100,8 +102,7 @@ def kkt_residuals_batch(gradient: Array, C: Array, d: Array, lower: Array, upper
 
 @dataclasses.dataclass
 class Solution:
-    """x with its multipliers y, z and the work it took ((N,) for a block); once verified, its status
-    ("solved", "infeasible" or "soft") and (3,) KKT residuals."""
+    """x, its multipliers y, z, the work it took ((N,) for a block); once verified, status and (3,) KKT residuals."""
 
     x: Array
     y: Array
@@ -219,7 +220,7 @@ class Workspace:
                 tolerance: float) -> tuple[Array, Solution, Array, Array] | None:
         """``newton_qp`` on N frames, each from the last binding sets; None without them."""
         if not (self.warm_start and self.active_set_prediction and self._sets is not None
-                and self._sets[0].size == h.shape[1] and np.all(h > 0.0)):
+                and self._sets[0].size == h.shape[1]):
             return None
         return newton_qp(h, c, C, d, lower, upper, *(np.broadcast_to(s, h.shape) for s in self._sets), tolerance)
 
@@ -238,11 +239,10 @@ class Workspace:
             qp.init(np.diag(h), c, C, d, None, None, None, lower, upper)
             qp.solve()
             x, y, z, iterations = qp.results.x, qp.results.y, qp.results.z, iterations + qp.results.info.iter
-            newton = None
-            if np.all(h > 0.0) and np.all(np.isfinite(x)):
-                # even an unfinished ProxSuite answer usually names the right sets: polishing it is a check
-                newton = newton_qp(*one, *(s[None] for s in binding_sets(x, lower, upper)), tolerance)
-                iterations += int(newton[1].iterations[0])
+            # even an unfinished ProxSuite answer usually names the right sets: polishing it is a check
+            newton = (newton_qp(*one, *(s[None] for s in binding_sets(x, lower, upper)), tolerance)
+                      if np.all(np.isfinite(x)) else None)
+            iterations += 0 if newton is None else int(newton[1].iterations[0])
             if newton is None or not newton[0][0]:
                 # a degenerate QP can stall a little above ProxSuite's tolerance with an answer that passes
                 if kkt_residuals(h * x + c, C, d, lower, upper, x, y, z).max() > tolerance:

@@ -6,8 +6,8 @@ rotary DOF (eq 3.29-3.30):
     A f = b,   A = −(∂ℓ/∂q_rot)ᵀ   (n_rot × n_m, N·m per N of tension: the rotational rows of −J_mᵀ),
                b = τ_rot − τ_lig,rot − τ_disc   (N·m)
 
-``SOLVERS`` holds one ``SolverSpec`` per solver (the qpsolvers way: a solver is an entry, not a
-branch), and ``solve`` and ``Solver`` take the same arrays whatever the solver:
+``SOLVERS`` holds one ``SolverSpec`` per solver (a solver is an entry, not a branch); ``solve`` and
+``Solver`` take the same arrays whatever the solver:
 
 =============================  =================================================================
 ``emg_assisted``               min Σ (1 − g_m)² F_m  s.t.  A (g ∘ F) = b, g ≥ 0          (eq 3.31)
@@ -35,8 +35,7 @@ import numpy as np
 from ..exceptions import ConvergenceError, InvalidInputError
 from .kernel import KKTResiduals, Solution, Workspace
 from .program import (CUBED_FRACTION, GAIN_DEVIATION, SQUARED_FRACTION, SYMMETRIC_GAIN_DEVIATION, Cost, Options,
-                      Program, build_program, solve_frame)
-from .reference import reference_solve
+                      Program, build_program, reference_solve, solve_frame)
 
 Array = np.ndarray
 
@@ -74,27 +73,24 @@ class _Registry(dict):
         raise InvalidInputError("solver", f"unknown solver {name!r}; known: {', '.join(self)}")
 
 
-_KERNEL_SOLVERS = (
+#: The solvers by name, each with its ``_reference`` twin; an unknown name raises InvalidInputError.
+SOLVERS: dict[str, SolverSpec] = _Registry({spec.name: spec for kernel in (
     SolverSpec("emg_assisted", GAIN_DEVIATION, "gain", (0.0, np.inf)),
     SolverSpec("emg_assisted_bounded", GAIN_DEVIATION, "gain", GAGNON_GAIN_BOUNDS),
     SolverSpec("emg_assisted_symmetric", SYMMETRIC_GAIN_DEVIATION, "gain", (0.0, np.inf), GAIN_DEVIATION),
     SolverSpec("static_optimization", SQUARED_FRACTION, "activation", (0.0, 1.0)),
     SolverSpec("static_optimization_cubic", CUBED_FRACTION, "activation", (0.0, np.inf), SQUARED_FRACTION),
-)
-#: The solvers by name; an unknown name raises InvalidInputError.
-SOLVERS: dict[str, SolverSpec] = _Registry({spec.name: spec for kernel in _KERNEL_SOLVERS for spec in (
-    kernel, dataclasses.replace(kernel, name=kernel.reference_name, reference=True))})
+) for spec in (kernel, dataclasses.replace(kernel, name=kernel.reference_name, reference=True))})
 
 
 @dataclasses.dataclass
 class SolverResult:
     """The answer of one frame, or of N (``Solver.solve_batch``: a leading frame axis everywhere, ``result[i]``).
 
-    status: "solved" (balance met, KKT verified), "infeasible" (the minimal-residual point), "soft" (the
-    cost minimised among those points) or "failed" (NaN everywhere); gain (None for static optimisation),
-    force_N (passive part included), moment_residual_Nm = A f − b: (n_m,), (n_m,), (n_rot,); objective:
-    N for the EMG-assisted costs, dimensionless otherwise; iterations (Newton steps and ProxSuite
-    iterations), qp_solves; kkt_residuals: (3,) of the problem solved (the hard one, phase 1 or phase 2);
+    status: one of ``STATUSES`` ("failed": NaN everywhere); gain (None for static optimisation), force_N
+    (passive part included), moment_residual_Nm = A f − b: (n_m,), (n_m,), (n_rot,); objective: N for
+    the EMG-assisted costs, dimensionless otherwise; iterations (Newton steps and ProxSuite iterations),
+    qp_solves; kkt_residuals: (3,) of the problem solved (the hard one, phase 1 or phase 2);
     moment_multiplier: (n_rot,) y of the balance (−y: the marginal cost of one N·m more).
     """
 
@@ -119,13 +115,12 @@ class SolverResult:
     def write(self, frames: Any, program: Program, solution: Solution) -> None:
         """``frames`` (an index, or indices with a leading axis everywhere) at a verified solution."""
         x = np.clip(solution.x, program.lower, program.upper)
-        if self.gain is not None:
-            self.gain[frames] = x
-        self.status[frames], self.kkt_residuals[frames], self.moment_multiplier[frames] = (
-            solution.status, solution.kkt, solution.y)
-        self.force_N[frames], self.moment_residual_Nm[frames] = program.force_N(x), program.moment_residual_Nm(x)
-        self.objective[frames], self.iterations[frames], self.qp_solves[frames] = (
-            program.objective(x), solution.iterations, solution.qp_solves)
+        for name, value in (("gain", x), ("status", solution.status), ("kkt_residuals", solution.kkt),
+                            ("moment_multiplier", solution.y), ("force_N", program.force_N(x)),
+                            ("moment_residual_Nm", program.moment_residual_Nm(x)), ("objective", program.objective(x)),
+                            ("iterations", solution.iterations), ("qp_solves", solution.qp_solves)):
+            if getattr(self, name) is not None:
+                getattr(self, name)[frames] = value
 
     @property
     def kkt(self) -> KKTResiduals:
@@ -178,12 +173,9 @@ class Solver:
               passive_force_N: Any = None) -> SolverResult:
         """One frame: A (n_rot, n_m), b (n_rot,) and the forces (n_m,) in N: F for a gain solver, F_max for
         static optimisation, the passive part of either; ConvergenceError if it cannot be finished."""
-        A = np.asarray(moment_arm_m, dtype=float)
-        if A.ndim != 2:
-            raise InvalidInputError("moment_arm_m", f"expected (n_rot, n_muscle), got shape {A.shape}")
         frame = (None if a is None else np.asarray(a, dtype=float)[None]
-                 for a in (target_moment_Nm, force_N, max_force_N, passive_force_N))
-        return self._run(A[None], *frame, strict=True)[0]
+                 for a in (moment_arm_m, target_moment_Nm, force_N, max_force_N, passive_force_N))
+        return self._run(*frame, strict=True)[0]
 
     def solve_batch(self, moment_arm_m: Any, target_moment_Nm: Any, *, force_N: Any = None, max_force_N: Any = None,
                     passive_force_N: Any = None) -> SolverResult:

@@ -7,9 +7,9 @@
 s the force per unit of x (F, F_active or F_max), f₀ the force x does not scale (0 or F_passive),
 w the weights (F, F_active or 1), φ the per-muscle cost; an element with w_m = 0 has a zero column
 in C, is decoupled, and its x is φ's minimiser.  The quadratic costs (eq 3.31, bounded gains, Σ a²)
-make it one kernel QP, h = 2w, c = −2w or 0; the others are solved by SQP: Newton's method with
-exact Hessian, each step a kernel QP of the second-order model under the exact balance and bounds,
-then Armijo backtracking, until the KKT residuals are below 10⁻² of the tolerance.
+make it one kernel QP, h = 2w, c = −2w or 0; the others are solved by SQP with exact Hessian, each
+step a kernel QP of the second-order model under the exact balance and bounds, then Armijo
+backtracking, until the KKT residuals are below 10⁻² of the tolerance.
 
 **The symmetric cost** (section 4.4.2).  Since (1 − 1/g)² = (1 − g)²/g², the second term dominates
 exactly when g < 1:
@@ -36,9 +36,18 @@ curvature is floored at 6·10⁻³ (it shapes the steps, not the KKT test).  The
 comes from bounded-variable least squares (Stark and Parker, scipy's ``bvls``), checked by its KKT
 conditions (y = r, z = −Cᵀr of the right sign on the bound elements).  Within
 ``moment_tolerance_Nm`` the frame is solved again, cold and patient; beyond, it is "infeasible"
-(the phase-1 point) or with ``soft=True`` "soft", the cost minimised among the points of that
-residual (lexicographic: phase 2, min Σ w φ(x) s.t. C x = C x₁, l ≤ x ≤ u, ``_lexicographic``).
-After an infeasible frame phase 1 comes first: ProxSuite would spend the frame proving it again.
+(the phase-1 point) or with ``soft=True`` "soft": phase 2, min Σ w φ(x) s.t. C x = C x₁, l ≤ x ≤ u
+(``_lexicographic``).  After an infeasible frame phase 1 comes first: ProxSuite would spend the
+frame proving it again.
+
+**The reference** (``reference_solve``): the thesis's way (it used CVXPY), each frame by scipy's
+generic solvers, cold.  The minimal residual from ``lsq_linear``'s trust-region reflective method
+(BVLS if that fails), an interior method where the fast path uses an active-set one; the cost from
+SLSQP with the balance as an equality constraint, or, in soft mode or where SLSQP misses the
+balance, from trust-constr with the exact Hessian (in soft mode on a slab of 10⁻⁹ of the moments
+around the minimal residual's).  The variables are scaled to a unit Hessian at the start point,
+where SLSQP's first quasi-Newton matrix, the identity, is then exact (for the quadratic costs
+everywhere: two iterations).  The multipliers are least-squares estimates from the free elements.
 """
 
 from __future__ import annotations
@@ -47,7 +56,7 @@ import dataclasses
 from typing import Any, Callable
 
 import numpy as np
-from scipy import optimize
+from scipy import optimize, sparse
 
 from ..exceptions import ConvergenceError, InvalidInputError
 from .kernel import Solution, Workspace, binding_sets, kkt_residuals_batch
@@ -153,8 +162,7 @@ class Program:
 
     def kkt(self, x: Array, qp: Solution) -> Array:
         """(3,) KKT residuals of one frame at x with the multipliers of ``qp``."""
-        return kkt_residuals_batch(self.gradient(x)[None], self.C[None], self.d[None], self.lower, self.upper,
-                                   x[None], qp.y[None], qp.z[None])[0]
+        return kkt_residuals_batch(self.gradient(x), self.C, self.d, self.lower, self.upper, x, qp.y, qp.z)
 
 
 def _checked(value: Any, field: str, shapes: tuple[tuple[int, ...], ...], forces: bool = False) -> Array:
@@ -181,22 +189,21 @@ def build_program(solver: str, cost: Cost, companion: Cost | None, is_gain: bool
     A, b = _checked(A, "moment_arm_m", (A.shape,)), _checked(target_moment_Nm, "target_moment_Nm", ((n, k),))
     total = _checked(force_N, "force_N" if is_gain else "max_force_N", ((m,), (n, m)), forces=True)
     passive = None if passive_force_N is None else _checked(passive_force_N, "passive_force_N", ((m,), (n, m)), True)
-    scale, offset, weight = total, np.zeros((n, m)) if passive is None else passive, np.ones((n, m))
-    if is_gain:
-        if passive is not None and np.any(passive > total * (1 + 1e-12) + 1e-12):
-            raise InvalidInputError("passive_force_N", "exceeds force_N (the total) for some elements")
-        if options.gain_active_only and passive is None:
-            raise InvalidInputError("passive_force_N", "gain_active_only needs the passive part of force_N")
-        scale = weight = np.maximum(total - passive, 0.0) if options.gain_active_only else total
-        offset = offset if options.gain_active_only else np.zeros((n, m))
+    active_only = is_gain and options.gain_active_only
+    if is_gain and passive is not None and np.any(passive > total * (1 + 1e-12) + 1e-12):
+        raise InvalidInputError("passive_force_N", "exceeds force_N (the total) for some elements")
+    if active_only and passive is None:
+        raise InvalidInputError("passive_force_N", "gain_active_only needs the passive part of force_N")
+    scale = np.maximum(total - passive, 0.0) if active_only else total
+    # a gain scales all of F unless active_only; an activation scales F_max on top of the passive force
+    offset = passive if passive is not None and (active_only or not is_gain) else np.zeros((n, m))
+    weight = scale if is_gain else np.ones((n, m))
     try:
         lower, upper = (np.broadcast_to(np.asarray(bound, dtype=float), (m,)).copy() for bound in options.bounds)
     except (TypeError, ValueError):
         raise InvalidInputError("bounds", f"expected (lower, upper), got {options.bounds!r}") from None
-    if np.any(np.isnan(lower)) or np.any(np.isnan(upper)) or np.any(lower > upper):
-        raise InvalidInputError("bounds", "need lower ≤ upper for every element")
-    if np.any(lower < 0.0):
-        raise InvalidInputError("bounds", "a negative lower bound would let a muscle push")
+    if not (np.all(lower >= 0.0) and np.all(lower <= upper)):         # NaN fails both
+        raise InvalidInputError("bounds", "need 0 ≤ lower ≤ upper for every element (no pushing muscle)")
     if cost.positive_domain:
         lower = np.maximum(lower, SYMMETRIC_GAIN_FLOOR)
         if np.any(lower > upper):
@@ -301,9 +308,9 @@ def _minimal_residual(program: Program, tolerance: float) -> Solution:
     r = C @ x - d
     z = np.where(np.logical_or(*binding_sets(x, lower, upper)), -(C.T @ r), 0.0)
     # min ½‖r‖² s.t. C x − r = d: gradient (0, r), multipliers y = r and (z, 0)
-    kkt = kkt_residuals_batch(np.concatenate([0.0 * x, r])[None], np.hstack([C, -np.eye(k)])[None], d[None],
+    kkt = kkt_residuals_batch(np.concatenate([0.0 * x, r]), np.hstack([C, -np.eye(k)]), d,
                               np.concatenate([lower, np.full(k, -np.inf)]), np.concatenate([upper, np.full(k, np.inf)]),
-                              np.concatenate([x, r])[None], r[None], np.concatenate([z, np.zeros(k)])[None])[0]
+                              np.concatenate([x, r]), r, np.concatenate([z, np.zeros(k)]))
     if not kkt.max() <= tolerance:
         raise ConvergenceError(f"{program.solver}: the minimal-residual problem (phase 1) failed")
     return Solution(x, r, z, int(lsq.nit), 1, "infeasible", kkt)
@@ -337,3 +344,60 @@ def _lexicographic(program: Program, phase1: Solution, tolerance: float) -> Solu
     x[free] = np.clip(out.x, sub.lower, sub.upper)
     return Solution(x, basis @ out.y, None, phase1.iterations + out.iterations, phase1.qp_solves + out.qp_solves,
                     "soft", sub.kkt(x[free], out))
+
+
+def reference_solve(program: Program, options: Options) -> Solution:
+    """One frame (a program without frame axis) the reference way (module docstring); ConvergenceError
+    where scipy fails (gains spread over more than two decades defeat both methods, not the fast path)."""
+    cost, w = program.cost, program.model_weight
+    C, d, lower, upper = program.C, program.d, program.lower, program.upper
+    x0 = np.clip(np.full(w.size, 1.0 if program.is_gain else 0.5), lower, upper)
+    D = 1.0 / np.sqrt(w * cost.curvature(x0))
+    CD = C * D
+    c_scale = np.abs(CD).max()
+
+    def objective(v: Array) -> tuple[float, Array]:
+        return float(np.sum(w * cost.value(D * v))), w * cost.gradient(D * v) * D
+
+    out = optimize.minimize(
+        objective, x0 / D, jac=True, method="SLSQP",
+        constraints=[dict(type="eq", fun=lambda v: (CD @ v - d) / c_scale, jac=lambda v: CD / c_scale)],
+        bounds=optimize.Bounds(lower / D, upper / D), options=dict(ftol=1e-13, maxiter=3000))
+    status = "solved"
+    x = np.clip(out.x * D, lower, upper)
+    # SLSQP ends on "positive directional derivative" when ftol is below what it can resolve: the
+    # answer stands if it meets the balance and its (estimated) KKT conditions
+    if not (np.abs(C @ x - d).max() <= options.moment_tolerance_Nm
+            and (out.success or _estimated_frame(status, program, x, d, 0).kkt.max() <= 1e-8)):
+        lsq = optimize.lsq_linear(C, d, bounds=(lower, upper), method="trf", tol=1e-13, lsq_solver="exact",
+                                  max_iter=10000)
+        if lsq.status < 1:
+            lsq = optimize.lsq_linear(C, d, bounds=(lower, upper), method="bvls", tol=1e-13, lsq_solver="exact")
+        slab = 0.0
+        if np.abs(C @ lsq.x - d).max() > options.moment_tolerance_Nm:
+            if not options.soft:
+                return _estimated_frame("infeasible", program, lsq.x, C @ lsq.x, 0)
+            status, d = "soft", C @ lsq.x
+            slab = 1e-9 * max(np.abs(d).max(), 1.0)
+        # SLSQP stalls on a degenerate set (the minimal-residual face of the box in soft mode, a
+        # strongly curved symmetric cost): an interior point then
+        out = optimize.minimize(
+            objective, x0 / D, jac=True, hess=lambda v: sparse.diags(w * cost.curvature(D * v) * D * D).tocsr(),
+            method="trust-constr", constraints=[optimize.LinearConstraint(sparse.csr_matrix(CD), d - slab, d + slab)],
+            bounds=optimize.Bounds(lower / D, upper / D, keep_feasible=cost.positive_domain),
+            options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=5000))
+        if out.status not in (1, 2):
+            raise ConvergenceError(f"reference {program.solver}: {out.message}")
+        x = np.clip(out.x * D, lower, upper)
+    return _estimated_frame(status, program, x, d, out.nit)
+
+
+def _estimated_frame(status: str, program: Program, x: Array, d: Array, iterations: int) -> Solution:
+    """The frame at x with multipliers estimated by least squares on the free elements (balance C x = d)."""
+    C, gradient = program.C, program.gradient(x)
+    at_lower, at_upper = binding_sets(x, program.lower, program.upper)
+    free = ~(at_lower | at_upper)
+    y = np.linalg.lstsq(C[:, free].T, -gradient[free], rcond=None)[0]
+    z = np.where(free, 0.0, -(gradient + C.T @ y))
+    return Solution(x, y, z, iterations, 1, status,
+                    kkt_residuals_batch(gradient, C, d, program.lower, program.upper, x, y, z))
