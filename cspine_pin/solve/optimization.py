@@ -34,8 +34,8 @@ import numpy as np
 
 from ..exceptions import ConvergenceError, InvalidInputError
 from .kernel import KKTResiduals, Solution, Workspace
-from .program import (CUBED_FRACTION, GAIN_DEVIATION, SQUARED_FRACTION, SYMMETRIC_GAIN_DEVIATION, Cost, Options,
-                      Program, build_program, reference_solve, solve_frame)
+from .program import (CUBED_FRACTION, GAIN_DEVIATION, SQUARED_FRACTION, SYMMETRIC_GAIN_DEVIATION, Options, Program,
+                      SolverSpec, build_program, reference_solve, solve_frame)
 
 Array = np.ndarray
 
@@ -43,29 +43,6 @@ Array = np.ndarray
 STATUSES = ("solved", "infeasible", "soft", "failed")
 GAGNON_GAIN_BOUNDS = (0.5, 1.5)
 _BATCH_FRAMES = 10
-
-
-@dataclasses.dataclass(frozen=True)
-class SolverSpec:
-    """A solver: its cost, its variable ("gain": f = f₀ + g ∘ F, needs the EMG-predicted F, or
-    "activation": a = f / F_max), its default bounds, the quadratic cost that starts its SQP, and
-    whether it is scipy's reference (frame by frame, cold) rather than the kernel."""
-
-    name: str
-    cost: Cost
-    variable: str
-    bounds: tuple[float, float]
-    companion: Cost | None = None
-    reference: bool = False
-
-    @property
-    def needs_emg(self) -> bool:
-        return self.variable == "gain"
-
-    @property
-    def reference_name(self) -> str:
-        """The entry that solves this program the reference way."""
-        return self.name if self.reference else f"{self.name}_reference"
 
 
 class _Registry(dict):
@@ -186,8 +163,7 @@ class Solver:
 
     def _run(self, A: Any, b: Any, force_N: Any, max_force_N: Any, passive_force_N: Any, strict: bool) -> SolverResult:
         spec, options = self.spec, self.options
-        program = build_program(spec.name, spec.cost, spec.companion, spec.needs_emg, A, b,
-                                force_N if spec.needs_emg else max_force_N, passive_force_N, options)
+        program = build_program(spec, A, b, force_N if spec.needs_emg else max_force_N, passive_force_N, options)
         n, k, m = program.C.shape
         out = SolverResult.failed(spec.name, n, k, m, spec.needs_emg)
         blocks = spec.cost.quadratic and not spec.reference and not options.soft

@@ -103,6 +103,29 @@ CUBED_FRACTION = Cost("a^3", lambda x: np.abs(x) ** 3, lambda x: 3.0 * x * np.ab
 
 
 @dataclasses.dataclass(frozen=True)
+class SolverSpec:
+    """A solver: its cost, its variable ("gain": f = f₀ + g ∘ F, needs the EMG-predicted F, or
+    "activation": a = f / F_max), its default bounds, the quadratic cost that starts its SQP, and
+    whether it is scipy's reference (frame by frame, cold) rather than the kernel."""
+
+    name: str
+    cost: Cost
+    variable: str
+    bounds: tuple[float, float]
+    companion: Cost | None = None
+    reference: bool = False
+
+    @property
+    def needs_emg(self) -> bool:
+        return self.variable == "gain"
+
+    @property
+    def reference_name(self) -> str:
+        """The entry that solves this program the reference way."""
+        return self.name if self.reference else f"{self.name}_reference"
+
+
+@dataclasses.dataclass(frozen=True)
 class Options:
     """bounds: (lower, upper) on x, scalars or (n_m,); gain_active_only: f = g ∘ (F − F_passive) +
     F_passive (gain solvers); soft: on an infeasible frame, the residual then the cost; kkt_tolerance:
@@ -120,10 +143,8 @@ class Program:
     """min Σ w φ(x) s.t. C x = d, lower ≤ x ≤ upper, forces f = offset + scale ∘ x; the arrays but the
     bounds (n_m,) have a leading frame axis (N frames), or none (one frame, ``program[i]``)."""
 
-    solver: str
-    cost: Cost
-    companion: Cost | None                      # the quadratic cost whose solution starts the SQP
-    is_gain: bool
+    spec: SolverSpec
+    cost: Cost                                  # the spec's, or its companion's to start the SQP
     lower: Array
     upper: Array
     weight: Array
@@ -178,14 +199,15 @@ def _checked(value: Any, field: str, shapes: tuple[tuple[int, ...], ...], forces
     return np.broadcast_to(a, shapes[-1])
 
 
-def build_program(solver: str, cost: Cost, companion: Cost | None, is_gain: bool, moment_arm_m: Any,
-                  target_moment_Nm: Any, force_N: Any, passive_force_N: Any, options: Options) -> Program:
+def build_program(spec: SolverSpec, moment_arm_m: Any, target_moment_Nm: Any, force_N: Any, passive_force_N: Any,
+                  options: Options) -> Program:
     """N frames' programs from A (N, k, n_m), b (N, k), the forces x scales (F for a gain solver, else
     F_max) and passive_force_N, (n_m,) or (N, n_m); InvalidInputError for what no solver accepts."""
     A = np.asarray(moment_arm_m, dtype=float)
     if A.ndim != 3 or 0 in A.shape:
         raise InvalidInputError("moment_arm_m", f"expected (n_rot, n_muscle) per frame, got shape {A.shape}")
     n, k, m = A.shape
+    is_gain = spec.needs_emg
     A, b = _checked(A, "moment_arm_m", (A.shape,)), _checked(target_moment_Nm, "target_moment_Nm", ((n, k),))
     total = _checked(force_N, "force_N" if is_gain else "max_force_N", ((m,), (n, m)), forces=True)
     passive = None if passive_force_N is None else _checked(passive_force_N, "passive_force_N", ((m,), (n, m)), True)
@@ -204,11 +226,11 @@ def build_program(solver: str, cost: Cost, companion: Cost | None, is_gain: bool
         raise InvalidInputError("bounds", f"expected (lower, upper), got {options.bounds!r}") from None
     if not (np.all(lower >= 0.0) and np.all(lower <= upper)):         # NaN fails both
         raise InvalidInputError("bounds", "need 0 ≤ lower ≤ upper for every element (no pushing muscle)")
-    if cost.positive_domain:
+    if spec.cost.positive_domain:
         lower = np.maximum(lower, SYMMETRIC_GAIN_FLOOR)
         if np.any(lower > upper):
             raise InvalidInputError("bounds", f"the symmetric cost needs gains ≥ {SYMMETRIC_GAIN_FLOOR}")
-    return Program(solver, cost, companion, is_gain, lower, upper, weight, A * scale[:, None, :],
+    return Program(spec, spec.cost, lower, upper, weight, A * scale[:, None, :],
                    b - (A @ offset[:, :, None])[..., 0], scale, offset, A, b)
 
 
@@ -218,8 +240,8 @@ def _minimise(program: Program, workspace: Workspace, x: Array, feasible: bool, 
     companion's solution: x and the last QP's multipliers; None if the program is infeasible."""
     cost, w = program.cost, program.model_weight
     iterations = solves = 0
-    if companion_start and program.companion is not None:
-        start = _minimise(dataclasses.replace(program, cost=program.companion), workspace, x, feasible, tolerance)
+    if companion_start and program.spec.companion is not None:
+        start = _minimise(dataclasses.replace(program, cost=program.spec.companion), workspace, x, feasible, tolerance)
         if start is None:
             return None
         x, feasible, iterations, solves = start.x, True, start.iterations, start.qp_solves
@@ -275,7 +297,7 @@ def solve_frame(program: Program, options: Options, workspace: Workspace) -> Sol
         frame = _verified(program, _minimise(program, Workspace(warm_start=False), phase1.x, True, tolerance,
                                              companion_start=True), options, phase1)
         if frame is None:
-            raise ConvergenceError(f"{program.solver}: the balance can be met but no solution passed the KKT check")
+            raise ConvergenceError(f"{program.spec.name}: the balance can be met but no solution passed the KKT check")
         workspace.solved(frame.x)
         return frame
     workspace.infeasible = True
@@ -312,7 +334,7 @@ def _minimal_residual(program: Program, tolerance: float) -> Solution:
                               np.concatenate([lower, np.full(k, -np.inf)]), np.concatenate([upper, np.full(k, np.inf)]),
                               np.concatenate([x, r]), r, np.concatenate([z, np.zeros(k)]))
     if not kkt.max() <= tolerance:
-        raise ConvergenceError(f"{program.solver}: the minimal-residual problem (phase 1) failed")
+        raise ConvergenceError(f"{program.spec.name}: the minimal-residual problem (phase 1) failed")
     return Solution(x, r, z, int(lsq.nit), 1, "infeasible", kkt)
 
 
@@ -340,7 +362,7 @@ def _lexicographic(program: Program, phase1: Solution, tolerance: float) -> Solu
     # a QP of this frame's own size: a passing workspace
     out = _minimise(sub, Workspace(warm_start=False), x[free], True, tolerance, companion_start=True)
     if out is None:
-        raise ConvergenceError(f"{program.solver}: phase 2 of the soft solve failed")
+        raise ConvergenceError(f"{program.spec.name}: phase 2 of the soft solve failed")
     x[free] = np.clip(out.x, sub.lower, sub.upper)
     return Solution(x, basis @ out.y, None, phase1.iterations + out.iterations, phase1.qp_solves + out.qp_solves,
                     "soft", sub.kkt(x[free], out))
@@ -351,7 +373,7 @@ def reference_solve(program: Program, options: Options) -> Solution:
     where scipy fails (gains spread over more than two decades defeat both methods, not the fast path)."""
     cost, w = program.cost, program.model_weight
     C, d, lower, upper = program.C, program.d, program.lower, program.upper
-    x0 = np.clip(np.full(w.size, 1.0 if program.is_gain else 0.5), lower, upper)
+    x0 = np.clip(np.full(w.size, 1.0 if program.spec.needs_emg else 0.5), lower, upper)
     D = 1.0 / np.sqrt(w * cost.curvature(x0))
     CD = C * D
     c_scale = np.abs(CD).max()
@@ -387,7 +409,7 @@ def reference_solve(program: Program, options: Options) -> Solution:
             bounds=optimize.Bounds(lower / D, upper / D, keep_feasible=cost.positive_domain),
             options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=5000))
         if out.status not in (1, 2):
-            raise ConvergenceError(f"reference {program.solver}: {out.message}")
+            raise ConvergenceError(f"reference {program.spec.name}: {out.message}")
         x = np.clip(out.x * D, lower, upper)
     return _estimated_frame(status, program, x, d, out.nit)
 
