@@ -2,26 +2,25 @@
 
     min ½ xᵀ diag(h) x + cᵀx   s.t.   C x = d,   l ≤ x ≤ u,      h > 0.
 
-**Semismooth Newton on the dual** (``newton_qp``; Qi and Sun 1993).  The minimiser for given
-multipliers y is explicit, x(y) = clip(u, l, u) with u = −(c + Cᵀy)/h, and the dual function
-φ(y) = ½xᵀdiag(h)x + (c + Cᵀy)ᵀx − dᵀy is concave and C¹, ∇φ = C x(y) − d.  Its Newton step is
-the QP restricted to the bounds x(y) binds, one n_rot × n_rot Schur-complement system (F the free
-elements, B the bound ones; S updated by the columns that join or leave F):
+**Semismooth Newton on the dual** (``newton_qp``; Qi and Sun 1993).  For multipliers y the minimiser
+is x(y) = clip(u, l, u), u = −(c + Cᵀy)/h, and the dual φ(y) = ½xᵀdiag(h)x + (c + Cᵀy)ᵀx − dᵀy is
+concave and C¹, ∇φ = C x(y) − d.  Its Newton step is the QP restricted to the bounds x(y) binds, one
+n_rot × n_rot Schur system (F the free elements, B the bound ones; S updated by the columns that
+join or leave F):
 
     S y⁺ = −C_F (c_F / h_F) − (d − C_B x_B),   S = C_F diag(1/h_F) C_Fᵀ,   y⁺ − y = S⁻¹ ∇φ(y).
 
 Taken whole it is the primal-dual active-set update (Hintermüller, Ito and Kunisch 2002: release a
 bound whose multiplier has the wrong sign, add a violated one), which from the previous frame's
-sets settles in two or three steps: the first eight steps are taken whole.  Later ones are damped
-by Armijo backtracking on φ, with a ridge 10⁻¹² tr S where F does not span the balance, which ends
-the cycles the bare update falls into on degenerate frames.  A frame is done when a whole step
-leaves its sets unchanged, and accepted only if its KKT residuals are under min(10⁻¹⁰, tolerance),
-the signs of z = h (u − x) included: for a convex problem, a proof of optimality.
+sets settles in two or three steps: the first eight are taken whole.  Later ones are damped by
+Armijo backtracking on φ, with a ridge 10⁻¹² tr S where F does not span the balance: that ends the
+cycles of the bare update on degenerate frames.  A frame is done when a whole step leaves its sets
+unchanged, accepted only if its KKT residuals, signs of z = h (u − x) included, are under
+min(10⁻¹⁰, tolerance): for a convex problem, a proof of optimality.
 
-**One QP** (``Workspace.solve_qp``): Newton from the previous frame's sets; else ProxSuite
-(``proxqp.dense``, box constraints, diagonal Hessian, tolerance 10⁻⁹ of the moments, 100 iterations
-for a QP that may be infeasible, whose certificate can miss, 300 otherwise), then Newton from the
-sets ProxSuite found (even when it stopped short).  An answer is one whose KKT residuals pass.
+**One QP** (``Workspace.solve_qp``): Newton from the previous frame's sets; else ProxSuite (dense,
+diagonal Hessian, tolerance 10⁻⁹ of the moments; 100 iterations for a QP that may be infeasible,
+whose certificate can miss, 300 otherwise), then Newton from the sets ProxSuite found, finished or not.
 """
 
 from __future__ import annotations
@@ -199,11 +198,8 @@ def binding_sets(x: Array, lower: Array, upper: Array) -> tuple[Array, Array]:
 
 
 class Workspace:
-    """What one solver carries from frame to frame: the last binding sets and the last solution.
-
-    ``warm_start=False`` solves every frame cold; ``active_set_prediction=False`` skips Newton from
-    the previous sets (every QP to ProxSuite, then polished).
-    """
+    """What one solver carries from frame to frame: the last binding sets and solution.  ``warm_start=False``
+    solves every frame cold; ``active_set_prediction=False`` sends every QP to ProxSuite (then polished)."""
 
     def __init__(self, warm_start: bool = True, active_set_prediction: bool = True) -> None:
         self.warm_start, self.active_set_prediction = warm_start, active_set_prediction

@@ -15,7 +15,7 @@ rotary DOF (eq 3.29-3.30):
 ``emg_assisted_symmetric``     min Σ F_m max{(1 − g_m)², (1 − 1/g_m)²}             (section 4.4.2)
 ``static_optimization``        min Σ (f_m / F_max,m)²  s.t.  A f = b, 0 ≤ f ≤ F_max    (no EMG)
 ``static_optimization_cubic``  min Σ (f_m / PCSA_m)³  s.t.  A f = b, f ≥ 0 (Crowninshield-Brand)
-``<each of them>_reference``   the same by scipy's generic solvers, the thesis's way (``reference``)
+``<each of them>_reference``   the same by scipy's generic solvers, the thesis's way (``reference_solve``)
 =============================  =================================================================
 
 F, the EMG-predicted force of each element (N), also weighs it (the thesis relaxes Cholewicki and
@@ -167,7 +167,8 @@ class Solver:
         n, k, m = program.C.shape
         out = SolverResult.failed(spec.name, n, k, m, spec.needs_emg)
         blocks = spec.cost.quadratic and not spec.reference and not options.soft
-        h, c = program.quadratic() if blocks else (None, None)
+        zero = np.zeros_like(program.weight)            # a quadratic cost's QP: h = w φ'', c = w φ'(0)
+        h, c = program.model_weight * spec.cost.curvature(zero), program.gradient(zero)
         i = 0
         while i < n:
             block = slice(i, min(i + _BATCH_FRAMES, n))

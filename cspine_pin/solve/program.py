@@ -6,10 +6,10 @@
 
 s the force per unit of x (F, F_active or F_max), f₀ the force x does not scale (0 or F_passive),
 w the weights (F, F_active or 1), φ the per-muscle cost; an element with w_m = 0 has a zero column
-in C, is decoupled, and its x is φ's minimiser.  The quadratic costs (eq 3.31, bounded gains, Σ a²)
-make it one kernel QP, h = 2w, c = −2w or 0; the others are solved by SQP with exact Hessian, each
-step a kernel QP of the second-order model under the exact balance and bounds, then Armijo
-backtracking, until the KKT residuals are below 10⁻² of the tolerance.
+in C and takes φ's minimiser.  The quadratic costs (eq 3.31, bounded gains, Σ a²) make it one kernel
+QP, h = 2w, c = −2w or 0; the others are solved by SQP with exact Hessian, each step a kernel QP of
+the second-order model under the exact balance and bounds, then Armijo backtracking, until the KKT
+residuals are below 10⁻² of the tolerance.
 
 **The symmetric cost** (section 4.4.2).  Since (1 − 1/g)² = (1 − g)²/g², the second term dominates
 exactly when g < 1:
@@ -40,14 +40,13 @@ conditions (y = r, z = −Cᵀr of the right sign on the bound elements).  Withi
 (``_lexicographic``).  After an infeasible frame phase 1 comes first: ProxSuite would spend the
 frame proving it again.
 
-**The reference** (``reference_solve``): the thesis's way (it used CVXPY), each frame by scipy's
-generic solvers, cold.  The minimal residual from ``lsq_linear``'s trust-region reflective method
-(BVLS if that fails), an interior method where the fast path uses an active-set one; the cost from
-SLSQP with the balance as an equality constraint, or, in soft mode or where SLSQP misses the
-balance, from trust-constr with the exact Hessian (in soft mode on a slab of 10⁻⁹ of the moments
-around the minimal residual's).  The variables are scaled to a unit Hessian at the start point,
-where SLSQP's first quasi-Newton matrix, the identity, is then exact (for the quadratic costs
-everywhere: two iterations).  The multipliers are least-squares estimates from the free elements.
+**The reference** (``reference_solve``): the thesis's way (it used CVXPY) by scipy's generic
+solvers, cold: the minimal residual by ``lsq_linear``'s trust-region reflective method (BVLS if that
+fails), the cost by SLSQP with the balance as an equality constraint, or (soft mode, or where SLSQP
+misses the balance) by trust-constr with the exact Hessian, in soft mode on a slab of 10⁻⁹ of the
+moments around the minimal residual's.  Variables are scaled to a unit Hessian at the start point,
+where SLSQP's first quasi-Newton matrix, the identity, is then exact (two iterations for a quadratic
+cost).  The multipliers are least-squares estimates from the free elements.
 """
 
 from __future__ import annotations
@@ -163,11 +162,6 @@ class Program:
     def model_weight(self) -> Array:
         # w = 0 only for decoupled elements (zero column of C): any weight gives them x = minimiser
         return np.where(self.weight > 0.0, self.weight, 1.0)
-
-    def quadratic(self) -> tuple[Array, Array]:
-        """h, c of a quadratic cost's QP ½ xᵀdiag(h)x + cᵀx."""
-        zero = np.zeros_like(self.weight)
-        return self.model_weight * self.cost.curvature(zero), self.model_weight * self.cost.gradient(zero)
 
     def objective(self, x: Array) -> Array:
         return np.sum(self.weight * self.cost.value(x), axis=-1)
