@@ -273,9 +273,10 @@ def _minimise(program: Program, workspace: Workspace, x: Array, feasible: bool, 
 
 def solve_frame(program: Program, options: Options, workspace: Workspace) -> Solution:
     """One frame (a program without frame axis): "solved", "infeasible" or "soft" (module docstring)."""
-    tolerance, n = options.kkt_tolerance, program.weight.size
+    # phase 1's multiplier y is its residual r = C x₁ − d: the balance can be met if that is within tolerance
+    tolerance, n, balance_Nm = options.kkt_tolerance, program.weight.size, options.moment_tolerance_Nm
     phase1 = _minimal_residual(program, tolerance) if workspace.warm_start and workspace.infeasible else None
-    if phase1 is None or _balanced(program, phase1, options.moment_tolerance_Nm):
+    if phase1 is None or np.abs(phase1.y).max() <= balance_Nm:
         previous = workspace.previous_x
         cold = not (workspace.warm_start and previous is not None and previous.size == n)
         out = _minimise(program, workspace, np.full(n, program.cost.minimiser) if cold else previous, False,
@@ -286,7 +287,7 @@ def solve_frame(program: Program, options: Options, workspace: Workspace) -> Sol
             return frame
         phase1 = phase1 or _minimal_residual(program, tolerance)
         phase1.qp_solves += 1                                               # with the hard QP that failed
-    if _balanced(program, phase1, options.moment_tolerance_Nm):
+    if np.abs(phase1.y).max() <= balance_Nm:
         # the balance can be met: the hard solve failed on its own; once more, cold and patient
         frame = _verified(program, _minimise(program, Workspace(warm_start=False), phase1.x, True, tolerance,
                                              companion_start=True), options, phase1)
@@ -309,10 +310,6 @@ def _verified(program: Program, out: Solution | None, options: Options, before: 
         return None
     its, solves = (0, 0) if before is None else (before.iterations, before.qp_solves)
     return Solution(x, out.y, out.z, its + out.iterations, solves + out.qp_solves, "solved", kkt)
-
-
-def _balanced(program: Program, phase1: Solution, tolerance_Nm: float) -> bool:
-    return bool(np.abs(program.C @ phase1.x - program.d).max() <= tolerance_Nm)
 
 
 def _minimal_residual(program: Program, tolerance: float) -> Solution:
