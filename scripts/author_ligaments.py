@@ -8,7 +8,7 @@ What this script does, in order:
    the frame of the segment it is fixed to (FORMAT.md).  The surface models below (rounded-box
    vertebral bodies, elliptic canal and laminar band, inclined facet discs, atlas ring, dens,
    occipital condyles, foramen magnum) read only the landmarks and make the same shape
-   assumptions as ``cspine_pin/meshes.py``; where one bone primitive covers or cuts another
+   assumptions as ``cspine_pin/anatomy/authoring/meshes.py``; where one bone primitive covers or cuts another
    (which the rules do not model) an attachment moves to the committed mesh's surface.
 2. Writes the eq 3.11 parameters: Table 3.3 where the thesis gives them (Mattucci 2011), and for
    the ligaments Table 3.3 lacks (alar, apical, AAAM, PAAM, the C0-C1 and C1-C2 capsules) a fit
@@ -179,7 +179,7 @@ FITS = (
     ),
 )
 
-# Shape assumptions shared with cspine_pin/meshes.py (checked against the meshes by --check)
+# Shape assumptions shared with cspine_pin/anatomy/authoring/meshes.py (checked against the meshes by --check)
 BODY_SUPERELLIPSE = 2.6                 # rounded-box section of a cervical body
 FACET_INCLINATION_DEG = {"T1": 55.0, "C7": 50.0, "C6": 45.0, "C5": 45.0, "C4": 45.0,
                          "C3": 45.0, "C2": 45.0}   # facet plane to endplate (Panjabi et al. 1993)

@@ -12,7 +12,7 @@ What this script does:
      slope with a kyphosis whose inclination falls towards T6, spacing and dimensions after
      Panjabi et al. 1991b (thoracic vertebrae, Spine 16:888);
    * the skull (occipital lines, mastoid, skull base, styloid, mandible) in the skull frame, on the
-     surface of the bone mesh that ``cspine_pin/meshes.py`` builds from the skull landmarks;
+     surface of the bone mesh that ``cspine_pin/anatomy/authoring/meshes.py`` builds from the skull landmarks;
    * the hyoid bone and thyroid cartilage, placed from the C3 body (cephalometric C3-H distance of
      adult men) and written in the C3 frame (FORMAT.md: the hyoid is fixed in C3);
    * the shoulder girdle and the first ribs in the T1 frame (adult male anatomy, approximate).
