@@ -38,7 +38,7 @@ from .files import write_atomically
 from .model.dynamics import InverseDynamics
 from .model.kinematics import posture_from_angles, rates
 from .model.neck import NeckModel
-from .names import COMPONENTS
+from .names import COMPONENTS, ROTATIONS
 from .solve.optimization import SOLVERS, Solver
 
 #: How NeckEvaluator computes the paths' Jacobians ∂ℓ/∂q.
@@ -209,7 +209,6 @@ class TrialResult:
         Returns a pandas DataFrame with columns level, compression_N, ap_shear_N, ml_shear_N,
         solved_fraction (of the window's frames).
         """
-
         ds = self.dataset
         if window is not None:
             ds = ds.sel(time=slice(*window))
@@ -281,8 +280,6 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                activation_model: str, exclude_channels: Sequence[str], undriven: str | None,
                undriven_value: float | None, rom_tolerance_deg: float, muscles: bool, ligaments: bool, discs: bool,
                progress: bool, evaluator: NeckEvaluator | None, jacobian: str, **solver_options) -> TrialResult:
-
-
     if evaluator is not None and evaluator.jacobian != jacobian:
         raise InvalidInputError("jacobian", f"jacobian={jacobian!r} but the evaluator was built with "
                                             f"jacobian={evaluator.jacobian!r}")
@@ -312,7 +309,8 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
     qp = Solver(solver, **solver_options) if n_muscle else None
     n_ligament = anat.n_ligament_elements
     out = {k: np.full(s, np.nan) for k, s in {
-        "joint_load_N": (n, 8, 3), "emg_force_N": (n, n_muscle), "gained_force_N": (n, n_muscle), "gain": (n, n_muscle),
+        "joint_load_N": (n, 8, 3), "emg_force_N": (n, n_muscle), "gained_force_N": (n, n_muscle),
+        "gain": (n, n_muscle),
         "ligament_force_N": (n, n_ligament), "disc_moment_Nm": (n, len(anat.disc_levels), 3),
         "moment_residual_Nm": (n, 24)}.items()}
     status = np.empty(n, dtype=object)
@@ -383,7 +381,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
         coords={"time": trial.time_s, "level": levels, "component": list(COMPONENTS), "axis": ["x", "y", "z"],
                 "rot_dof": rot_names, "muscle_element": list(t.element_names[:n_muscle]),
                 "muscle": muscle_ids, "ligament_element": list(anat.ligaments.element_names),
-                "disc": list(anat.disc_levels), "rotation": ["flexion", "lateral_bending", "axial_rotation"]},
+                "disc": list(anat.disc_levels), "rotation": list(ROTATIONS)},
         attrs={"solver": solver, "trial": trial.name, "model": repr(model), "helmet": model.helmet,
                "exact_kinematics": int(exact), "sign_convention": "compression > 0 pressing the bones together; "
                "ap_shear > 0 anterior; ml_shear > 0 toward the right; force of the inferior on the superior vertebra, "

@@ -97,7 +97,7 @@ def test_a_moved_landmark_fails_the_mesh_comparison(segments, committed):
     changed = copy.deepcopy(segments)
     tip_mm = changed["C4"]["landmarks_mm"]["tp_left"]
     changed["C4"]["landmarks_mm"]["tp_left"] = [tip_mm[0], tip_mm[1] + 0.2, tip_mm[2]]
-    rebuilt = build_bone_meshes({name: changed[name] for name in ("C4",)})
+    rebuilt = build_bone_meshes({"C4": changed["C4"]})
     problems = mesh_mismatches(committed["C4"], rebuilt["C4"])
     assert any("surfaces" in p for p in problems), problems
     deviation_mm = surface_deviation_m(committed["C4"], rebuilt["C4"]) / M_PER_MM
