@@ -1,8 +1,9 @@
 """The ``cspine`` command line.
 
-Exit status: 0 done; 1 ``cspine run`` finished but some frames were not solved or were flagged implausible (the outputs are
-written, their loads NaN); 2 bad input or usage (nothing written); 3 a solver failed (nothing
-written).
+One exit status for every command: 0 done, every frame solved; 1 finished, but some frames were
+soft, unsolved or flagged implausible, some trials of a batch or demo failed, or a solver failed
+(the outputs written say which); 2 bad input or usage, nothing written; 130 interrupted (Ctrl-C),
+what finished kept whole and nothing half-written.
 """
 
 from __future__ import annotations
@@ -288,9 +289,10 @@ def _run_parser(sub) -> None:
                                    "subject's model, solve every frame and write DIR/result.nc (every variable, "
                                    "frame by frame) and DIR/summary.csv (median loads per level over the solved "
                                    "frames).",
-                       epilog="Exit status: 0 every frame solved; 1 some frames soft or unsolved (outputs "
-                              "written; the counts, the worst moment residual and why on stderr); 2 bad input, "
-                              "nothing written; 3 solver failure, nothing written.")
+                       epilog="Exit status: 0 every frame solved; 1 some frames soft, unsolved or implausible "
+                              "(outputs written; the counts, the worst moment residual and why on stderr), or a "
+                              "solver failure (nothing written); 2 bad input, nothing written; 130 interrupted "
+                              "(Ctrl-C), nothing written.")
     g = p.add_argument_group("trial (CSV)")
     g.add_argument("--angles", metavar="FILE", help="head-thorax angles in degrees; headerless: the thesis's "
                                                     "columns lateral_bending, axial_rotation, flexion")
@@ -386,7 +388,9 @@ def _batch_parser(sub) -> None:
                                    "skips the trials already done and retries the failed ones.",
                        epilog="Exit status: 0 every trial done (or done before) with every frame solved; 1 some "
                               "trials failed (the others' outputs are written; each failure on stderr and in "
-                              "batch.csv) or have soft or unsolved frames; 2 bad manifest or option, nothing run.")
+                              "batch.csv) or have soft, unsolved or implausible frames; 2 bad manifest or option, "
+                              "nothing run; 130 interrupted (Ctrl-C): the finished trials are kept whole, batch.csv "
+                              "says which, the rest are 'interrupted' and a rerun does them.")
     p.add_argument("manifest", metavar="MANIFEST.csv", help="the manifest; its paths are relative to its directory")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory (a rerun into it resumes)")
     g = p.add_argument_group("where the trials run")
@@ -418,7 +422,7 @@ def _demo(args: argparse.Namespace) -> int:
                       progress=sys.stderr.isatty(), log=lambda line: print(line, flush=True))
     print()
     print(report(result))
-    return 1 if result.failed else 0
+    return 1 if result.failed or result.unsolved else 0
 
 
 def _demo_parser(sub) -> None:
@@ -430,8 +434,9 @@ def _demo_parser(sub) -> None:
                                    "(trial, posture, helmet, level, compression_N, ap_shear_N, ml_shear_N: medians "
                                    "over each hold) and DIR/figures, print C5-C6 compression by helmet and posture "
                                    "and check the thesis's qualitative findings on it.",
-                       epilog="Exit status: 0 every trial analysed (a finding the numbers do not show is printed "
-                              "as NOT MET); 1 some trials failed.")
+                       epilog="Exit status: 0 every trial analysed with every frame solved (a finding the numbers "
+                              "do not show is printed as NOT MET); 1 some trials failed or have frames not solved; "
+                              "2 bad option; 130 interrupted (Ctrl-C).")
     p.add_argument("--out", metavar="DIR", default="cspine-demo", help="output directory (default ./cspine-demo)")
     p.add_argument("--quick", action="store_true", help="neutral and 45° flexion under every helmet, once "
                                                         "(8 trials, under a minute) instead of the 84 trials")
@@ -491,9 +496,9 @@ def main(argv: list[str] | None = None) -> int:
         # synthetic subject's solves several times slower); batch workers are pinned the same way
         with threadpool_limits(limits=1):
             return args.func(args)
-    except ConvergenceError as exc:
+    except ConvergenceError as exc:         # frames not solved: the contract's 1
         print(f"cspine {args.command}: solver failure: {_one_line(exc)}", file=sys.stderr)
-        return 3
+        return 1
     except CspinePinError as exc:
         print(f"cspine {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2

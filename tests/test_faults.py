@@ -1,11 +1,16 @@
 """Faults a lab produces every week, refused before any work (issue 15): each asserts the exit code,
 the one-line message naming the option, and what is (not) on disk afterwards."""
 
+import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import pandas as pd
+import psutil
 import pytest
 
 from cspine_pin.cli import main
@@ -30,6 +35,21 @@ def test_an_output_that_cannot_be_written_is_refused_before_any_work(tmp_path, c
     one_line_error(capsys, "--out")
     assert sorted(tmp_path.iterdir()) == before
 
+
+
+def test_run_out_proc_with_a_real_trial_fails_before_reading_or_solving(tmp_path, capsys, monkeypatch):
+    """The acceptance's `--out /proc/x` with inputs that would solve: refused before the trial is read
+    (so in well under the 3 s asked: nothing of the trial is touched), exit 2, one line."""
+    import cspine_pin.cli as cli
+    angles, emg = _csv_trial(tmp_path)
+
+    def never(*args, **kwargs):
+        raise AssertionError("the trial was read or solved before the output was checked")
+    monkeypatch.setattr(cli, "read_run_trial", never)
+    monkeypatch.setattr(cli, "run_trial", never)
+    assert main(["run", "--angles", str(angles), "--emg", str(emg), "--emg-units", "percent",
+                 "--out", "/proc/x"]) == 2
+    assert "--out" in one_line_error(capsys, "/proc/x")
 
 def test_urdf_into_a_directory_or_an_unwritable_place(tmp_path, capsys):
     assert main(["urdf", "--out", str(tmp_path)]) == 2
@@ -63,11 +83,92 @@ def test_ctrl_c_ends_with_130_and_one_line(tmp_path):
             "    os.kill(os.getpid(), signal.SIGINT)\n"
             "threading.Thread(target=interrupt, daemon=True).start()\n"
             f"sys.exit(main(['demo', '--quick', '--workers', '0', '--out', {str(tmp_path / 'd')!r}]))\n")
+    _interrupted_in_one_line(code, "demo")
+
+
+def _interrupted_in_one_line(code: str, command: str) -> None:
+    """Run ``code`` (which interrupts itself) in a fresh interpreter: exit 130, "cspine COMMAND: interrupted"
+    last on stderr, no traceback."""
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
                           env={**os.environ, "PYTHONWARNINGS": "ignore"})
     assert proc.returncode == 130, (proc.stdout[-2000:], proc.stderr[-2000:])
-    assert proc.stderr.strip().splitlines()[-1] == "cspine demo: interrupted" and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == f"cspine {command}: interrupted" and "Traceback" not in proc.stderr
 
+
+
+def _batch_in_its_own_group(tmp_path, n_trials=4, frames=100):
+    """`cspine batch` of ``n_trials`` short C3D trials on 2 workers, in a process group of its own, as a
+    terminal runs it (a terminal's Ctrl-C goes to every process of the group: client and workers)."""
+    from cspine_pin.io import write_trial_c3d
+    from cspine_pin.study.benchmark import ONE_THREAD_ENV, bench_trial
+    for i in range(n_trials):
+        write_trial_c3d(tmp_path / f"t{i}.c3d", bench_trial(frames))
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("trial,c3d\n" + "".join(f"t{i},t{i}.c3d\n" for i in range(n_trials)))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cspine_pin.cli", "batch", str(manifest), "--out", str(out),
+                             "--workers", "2"], start_new_session=True, text=True,
+                            env={**os.environ, **ONE_THREAD_ENV, "PYTHONWARNINGS": "ignore"},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return proc, manifest, out
+
+
+def _wait_for(proc, condition, what, seconds=120):
+    deadline = time.monotonic() + seconds
+    while not condition():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"no {what} within {seconds} s"
+        time.sleep(0.005)
+
+
+def _interrupted_cleanly(proc, out):
+    """Exit 130 with one line and no traceback; no process of the group left; no temporary file; batch.csv
+    true: a trial is done there exactly when its trial.json says done, the others are interrupted."""
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-3000:]
+    assert err.strip().splitlines()[-1] == "cspine batch: interrupted" and "Traceback" not in err, err[-3000:]
+    alive = [p for p in psutil.process_iter(["status"]) if _in_group(p, proc.pid)]
+    assert not alive, f"processes of the interrupted batch survive: {alive}"
+    assert not [p for p in out.rglob(".*") if p.name != ".cspine-batch.lock"], list(out.rglob(".*"))
+    status = pd.read_csv(out / "batch.csv").set_index("trial")["status"]
+    for trial, value in status.items():
+        record = out / "trials" / trial / "trial.json"
+        done = record.is_file() and json.loads(record.read_text())["status"] == "done"
+        assert value == ("done" if done else "interrupted"), (trial, value, done)
+    return status
+
+
+def _in_group(process, pgid):
+    try:
+        return os.getpgid(process.pid) == pgid and process.info["status"] != psutil.STATUS_ZOMBIE
+    except (ProcessLookupError, psutil.Error):
+        return False
+
+
+def test_ctrl_c_while_the_batch_cluster_starts(tmp_path):
+    """The worker processes exist but are still importing: they used to die with tracebacks, and
+    distributed's atexit close of the half-made cluster failed with an AssertionError."""
+    proc, _, out = _batch_in_its_own_group(tmp_path)
+    parent = psutil.Process(proc.pid)
+    _wait_for(proc, lambda: sum("spawn_main" in " ".join(c.cmdline()) for c in parent.children(recursive=True)) >= 2,
+              "worker process")
+    time.sleep(0.3)         # they import for seconds; the milliseconds in which they are made ignore SIGINT
+    os.killpg(proc.pid, signal.SIGINT)
+    status = _interrupted_cleanly(proc, out)
+    assert set(status) == {"interrupted"}, status
+
+
+def test_ctrl_c_during_a_batch_keeps_what_finished_and_the_rerun_does_the_rest(tmp_path, capsys):
+    proc, manifest, out = _batch_in_its_own_group(tmp_path, n_trials=6)
+    _wait_for(proc, lambda: any(not p.parent.name.startswith(".") for p in out.glob("trials/*/trial.json")),
+              "finished trial")
+    os.killpg(proc.pid, signal.SIGINT)
+    status = _interrupted_cleanly(proc, out)
+    done = sorted(status.index[status == "done"])
+    assert 1 <= len(done) < 6, status
+    assert main(["batch", str(manifest), "--out", str(out), "--workers", "0"]) == 0
+    assert f"{len(done)} already done, {6 - len(done)} to run" in capsys.readouterr().out
+    assert set(pd.read_csv(out / "batch.csv")["status"]) <= {"done", "skipped"}
 
 # --- absurd values (issue 15, item 9) ---------------------------------------------------------------------------
 def _csv_trial(tmp_path, n_frames=50, emg_s=None):
@@ -124,6 +225,14 @@ def test_messages_in_the_command_line_users_terms(tmp_path, capsys):
     assert main(["run", "--angles", str(angles), "--emg", str(emg), "--emg-units", "percent",
                  "--out", str(tmp_path / "o")]) == 2
     assert "--exclude-channel L_CES" in one_line_error(capsys, "L_CES")
+    # a one-frame angle file without a time column: the file is at fault, not a time column it lacks
+    (tmp_path / "one").mkdir()
+    angles, emg = _csv_trial(tmp_path / "one")
+    np.savetxt(angles, np.zeros((1, 3)), delimiter=",")
+    assert main(["run", "--angles", str(angles), "--emg", str(emg), "--emg-units", "percent",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = one_line_error(capsys, "angles.csv")
+    assert "1 frame of angles" in err and "time" not in err
 
 
 @pytest.mark.parametrize("text, where, problem", [
@@ -140,3 +249,40 @@ def test_manifest_errors_name_the_line_a_user_sees(tmp_path, text, where, proble
     with pytest.raises(InvalidInputError) as err:
         read_manifest(tmp_path / "manifest.csv")
     assert f"manifest.csv {where}" in err.value.field and problem in err.value.problem, (err.value.field, err.value.problem)
+
+
+# --- one exit-code contract (issue 15, item 4): 0 solved, 1 not all solved, 2 bad input, 130 interrupted ----------
+def test_ctrl_c_during_run_ends_with_130_and_writes_nothing(tmp_path):
+    from cspine_pin.io import write_trial_c3d
+    from cspine_pin.study.benchmark import bench_trial
+    write_trial_c3d(tmp_path / "long.c3d", bench_trial(20_000))        # seconds of solving: the SIGINT meets it
+    out = tmp_path / "out"
+    code = ("import os, signal, sys, threading, time\n"
+            "from cspine_pin.cli import main\n"
+            "threading.Timer(2.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+            f"sys.exit(main(['run', '--c3d', {str(tmp_path / 'long.c3d')!r}, '--out', {str(out)!r}]))\n")
+    _interrupted_in_one_line(code, "run")
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_demo_with_unsolved_frames_exits_1(tmp_path, monkeypatch, capsys):
+    import cspine_pin.cli as cli
+    from cspine_pin.study.demo import DemoResult
+    made = DemoResult(tmp_path, None, [], [], failed=[], unsolved=["s0_neutral_none_1"], seconds=1.0)
+    monkeypatch.setattr(cli, "run_demo", lambda *a, **k: made)
+    monkeypatch.setattr(cli, "report", lambda result: "trials with unsolved frames: " + ", ".join(result.unsolved))
+    assert main(["demo", "--quick", "--out", str(tmp_path / "d")]) == 1
+    made.unsolved.clear()
+    assert main(["demo", "--quick", "--out", str(tmp_path / "d")]) == 0
+
+
+def test_a_solver_failure_is_exit_1_in_one_line(tmp_path, monkeypatch, capsys):
+    import cspine_pin.cli as cli
+    from cspine_pin.exceptions import ConvergenceError
+
+    def fails(*args, **kwargs):
+        raise ConvergenceError("the strength LP did not converge")
+    monkeypatch.setattr(cli, "run_demo", fails)
+    assert main(["demo", "--quick", "--out", str(tmp_path / "d")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == "cspine demo: solver failure: the strength LP did not converge"

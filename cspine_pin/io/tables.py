@@ -137,6 +137,8 @@ def read_angles_csv(path: str | Path, *, angles_columns: Sequence[str] | None = 
     if bad.any():
         row = int(np.argmax(bad))
         raise InvalidInputError(f"{path} line {line_of_row[row]}", f"non-finite angle (frame {row}, 0-based)")
+    if len(angles) < 2:                 # named here: deeper down it reads as a time column's fault
+        raise InvalidInputError(str(path), f"{len(angles)} frame of angles; a trial needs at least 2")
     rate = angles_rate if (angles_rate is not None or t is not None) else THESIS_ANGLES_RATE_HZ
     time_s, rate_hz = time_base(len(angles), rate, t, field="angles_rate")
     trial_fields.setdefault("name", str(path))

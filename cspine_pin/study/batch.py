@@ -18,8 +18,9 @@ and never leaves a partial one.  In ``out_dir``::
     trials/<trial>/error.txt      a failed trial instead of result.nc and summary.csv: the
                                   exception's type, message and traceback
     summary.csv                   every finished trial: trial, conditions, level, loads, solved_fraction
-    batch.csv                     trial, status (done, failed, skipped; pending while running), error,
-                                  seconds, solved_fraction: rewritten as each trial finishes
+    batch.csv                     trial, status (done, failed, skipped; pending while running,
+                                  interrupted after Ctrl-C), error, seconds, solved_fraction:
+                                  rewritten as each trial finishes
 
 A rerun skips a trial whose outputs are complete (present, of the size and SHA-256 trial.json
 recorded, result.nc readable) and whose fingerprint (its manifest row, the
@@ -34,8 +35,11 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import logging
+import multiprocessing
 import os
 import re
+import signal
 import threading
 import time
 import traceback
@@ -434,6 +438,20 @@ def _run_locked(manifest: Manifest, out: Path, settings: RunSettings, workers: i
             n = min(workers or os.cpu_count() or 1, len(pending))
             with local_client(n, threads_per_worker) as local:
                 _run_on_dask(local, pending, out, settings, run_id, finished)
+    except KeyboardInterrupt:
+        # batch.csv made true before the interrupt goes on: a trial its worker finished but this process
+        # had not yet collected is done (its trial.json says so, for this run); the others are interrupted
+        for spec, _ in pending:
+            if spec.trial not in records:
+                previous = previous_record(trials_dir, spec.trial)
+                done = (previous is not None and previous.get("run") == run_id and previous.get("status") == "done"
+                        and is_complete(trials_dir, spec.trial, previous))
+                records[spec.trial] = previous if done else {"status": "interrupted", "seconds": float("nan")}
+        write_frame(out / "summary.csv", _combined_summary(manifest, trials_dir, records))
+        write_frame(out / "batch.csv", _status_frame(manifest, records))
+        if client is None:      # the workers are gone with their cluster; a scheduler's may still be writing
+            remove_temporary(trials_dir)
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -466,12 +484,67 @@ def local_client(workers: int, threads_per_worker: int = 1) -> Iterator[Client]:
     BLAS and OpenMP run on one thread per worker.  Dask's default MALLOC_TRIM_THRESHOLD_ for its
     workers is left out: it turns off glibc's adaptive mmap threshold, so that every array over
     128 KiB (a frame's 638 × 48 Jacobian is 245 KiB) is mapped and unmapped afresh, which makes
-    run_trial 1.3-1.5x slower.  Both close on exit.
+    run_trial 1.3-1.5x slower.  The workers log errors only: their warnings are about tasks cancelled
+    by Ctrl-C or a worker restarted, and a trial they concern is recorded as failed or interrupted
+    in batch.csv anyway.  Both close on exit; a Ctrl-C while the cluster starts is raised once it
+    is up (:func:`start_cluster`).
     """
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-        with LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker, processes=True,
-                          dashboard_address=None, env=dict(ONE_THREAD_ENV)) as cluster, Client(cluster) as client:
-            yield client
+    cluster, interrupted = start_cluster(workers, threads_per_worker)
+    with cluster, Client(cluster) as client:
+        if interrupted:
+            raise KeyboardInterrupt
+        yield client
+
+
+#: Seconds to wait for a LocalCluster's worker processes to be created (not started) while SIGINT is ignored.
+SPAWN_TIMEOUT_S = 30.0
+
+
+def start_cluster(workers: int, threads_per_worker: int = 1) -> tuple[LocalCluster, bool]:
+    """A started LocalCluster (local_client's) and whether SIGINT came while it started.
+
+    Two things go wrong when a Ctrl-C meets a starting cluster: the half-made cluster cannot be
+    closed (distributed's atexit close of it fails with a traceback), and the worker processes,
+    which a terminal's Ctrl-C reaches too (it goes to the whole process group), die in their
+    imports with tracebacks.  So the cluster starts in a thread while this one waits: SIGINT is
+    ignored until the worker processes exist (they inherit the ignored SIGINT through exec, and keep
+    it, so that only this process sees a Ctrl-C and closes them in order), then recorded until the
+    cluster is up.  A Ctrl-C in the milliseconds in which the processes are made is lost.  In a thread other than the main one (which receives no
+    signals) the cluster just starts.
+    """
+    def make() -> LocalCluster:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            return LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker, processes=True,
+                                dashboard_address=None, env=dict(ONE_THREAD_ENV), silence_logs=logging.ERROR)
+
+    if threading.current_thread() is not threading.main_thread():
+        return make(), False
+    outcome: dict[str, Any] = {}
+
+    def start() -> None:
+        try:
+            outcome["cluster"] = make()
+        except BaseException as exc:        # handed to the main thread
+            outcome["error"] = exc
+
+    caught: list[int] = []
+    starter = threading.Thread(target=start, name="cspine-cluster-start", daemon=True)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        starter.start()
+        deadline = time.monotonic() + SPAWN_TIMEOUT_S
+        while (starter.is_alive() and time.monotonic() < deadline
+               and sum(p.name.startswith("Dask Worker") for p in multiprocessing.active_children()) < workers):
+            time.sleep(0.005)
+        signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+        starter.join()
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
+    if "error" in outcome:
+        if caught:                          # the workers' start failed because of the Ctrl-C
+            raise KeyboardInterrupt from outcome["error"]
+        raise outcome["error"]
+    return outcome["cluster"], bool(caught)
 
 
 def _lost(spec: TrialSpec, out: Path, exc: Exception) -> dict[str, Any]:

@@ -47,10 +47,12 @@ from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from ..exceptions import InvalidInputError
 from ..files import write_atomically
 from ..io.manifest import write_manifest
 from ..names import HELMETS, LEVELS
-from .batch import check_workers, local_client, run_batch
+from .batch import TRIALS_DIR, check_workers, local_client, run_batch
+from .batch_outputs import locked, remove_temporary
 from .synthetic import SyntheticSubject, write
 
 #: The thesis's protocol (§4.2.1) and the subset of ``--quick``.
@@ -282,6 +284,14 @@ def _make_trial(seed: int, posture: str, helmet: str, repetition: int, hold_s: f
     return specs, st.posture, float(np.mean(st.solution_status[st.hold_frames] == "solved"))
 
 
+def _remove_leftovers(batch_dir: Path) -> None:
+    """The temporaries under ``batch_dir`` whose writers are gone, under the batch lock (another batch
+    writing there keeps its own)."""
+    if batch_dir.is_dir():
+        with contextlib.suppress(InvalidInputError), locked(batch_dir):
+            remove_temporary(batch_dir / TRIALS_DIR)
+
+
 def _map(client, fn: Callable, specs: list[tuple], progress: bool, what: str) -> list:
     """``fn(*spec)`` for every spec, on the client's workers (or here without one), in order."""
     bar = None
@@ -333,6 +343,9 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
              for helmet in helmets for posture in postures for repetition in range(1, repetitions + 1)]
     manifest = out / "data" / "manifest.csv"
     with contextlib.ExitStack() as stack:
+        # run last, once the cluster is closed: a Ctrl-C's leftovers of its workers are removed (run_batch
+        # leaves a scheduler's alone, whose workers may still be writing)
+        stack.callback(_remove_leftovers, out / "batch")
         client = None if workers == 0 else stack.enter_context(local_client(workers or os.cpu_count() or 1))
         # the trials are made where they are analysed: on the cluster's workers, one task each
         made = _map(client, _make_trial, specs, progress, "synthetic trials")
