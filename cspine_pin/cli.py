@@ -19,6 +19,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .anatomy import Anatomy, capacity_Nm, muscle_summary
+from .anatomy.passive import DIRECTIONS as PASSIVE_DIRECTIONS, in_vitro_comparison, passive_moment_Nm
 from .emg import EMG_GAP_POLICIES, UNDRIVEN_RULES, validate_undriven
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError, UsageError
 from .files import check_output, remove_stale_temporaries, write_atomically
@@ -71,6 +72,8 @@ def _info(args: argparse.Namespace) -> int:
         info["strength"] = {e: {"load": r.load, "unit": "N" if EXERTIONS[e][1] is not None else "N·m",
                                 "moment_Nm": r.moment_Nm, "limiting_levels": list(r.limiting_levels)}
                             for e, r in table.items()}
+    if args.passive:
+        info["passive"] = _passive_info(anat)
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
@@ -103,7 +106,47 @@ def _info(args: argparse.Namespace) -> int:
             m = r["moment_Nm"]
             print(f"{e:15s} {r['load']:8.1f} {r['unit']:3s} {m['C0-C1']:10.1f} {m['C4-C5']:10.1f} {m['C7-T1']:10.1f}  "
                   f"{', '.join(r['limiting_levels'])}")
+    if args.passive:
+        _print_passive(info["passive"])
     return 0
+
+
+#: Angles (°) at which ``cspine info --passive`` samples every level's passive moment.
+PASSIVE_ANGLES_DEG = tuple(float(a) for a in np.arange(0.0, 30.01, 2.5))
+
+
+def _passive_info(anat: Anatomy) -> dict:
+    """The passive moment-angle curves of every level and direction and the in-vitro comparison."""
+    curves = {lvl: {d: [round(float(m), 6) for m in passive_moment_Nm(anat, lvl, d, PASSIVE_ANGLES_DEG)]
+                    for d in PASSIVE_DIRECTIONS} for lvl in anat.neck.levels}
+    rows = [{"study": c.target.study, "table": c.target.table, "moment_Nm": c.target.moment_Nm,
+             "level": c.target.level, "motion": c.target.motion, "in_vitro_rom_deg": c.target.rom_deg,
+             "in_vitro_sd_deg": c.target.sd_deg, "model_angles_deg": c.angles_deg,
+             "model_rom_deg": c.model_rom_deg, "within_2sd": c.within_2sd} for c in in_vitro_comparison(anat)]
+    with_sd = [r for r in rows if r["within_2sd"] is not None]
+    return {"angles_deg": list(PASSIVE_ANGLES_DEG), "moment_Nm": curves, "in_vitro": rows,
+            "within_2sd": sum(r["within_2sd"] for r in with_sd), "targets_with_sd": len(with_sd)}
+
+
+def _print_passive(passive: dict) -> None:
+    print("\npassive moment (N·m) holding one level at an angle, muscles off, the other levels neutral "
+          "(cspine_pin.anatomy.passive)")
+    angles = passive["angles_deg"]
+    shown = [i for i, a in enumerate(angles) if a in (5.0, 10.0, 20.0, 30.0)]
+    print(f"{'level':6s} {'direction':15s} " + " ".join(f"{angles[i]:>7g}°" for i in shown))
+    for lvl, curves in passive["moment_Nm"].items():
+        for d, m in curves.items():
+            print(f"{lvl:6s} {d:15s} " + " ".join(f"{m[i]:8.2f}" for i in shown))
+    print("\nrange of motion under each study's test moment, both directions (Tables 2.14-2.16)")
+    print(f"{'study':28s} {'table':5s} {'N·m':>5s} {'level':6s} {'motion':18s} {'in vitro °':>12s} {'model °':>8s}  "
+          "within 2 SD")
+    for r in passive["in_vitro"]:
+        sd = "" if r["in_vitro_sd_deg"] is None else f" ({r['in_vitro_sd_deg']:g})"
+        within = {True: "yes", False: "no", None: "(no SD)"}[r["within_2sd"]]
+        print(f"{r['study']:28s} {r['table']:5s} {r['moment_Nm']:5g} {r['level']:6s} {r['motion']:18s} "
+              f"{r['in_vitro_rom_deg']:>6g}{sd:<6s} {r['model_rom_deg']:8.1f}  {within}")
+    print(f"\n{passive['within_2sd']} of {passive['targets_with_sd']} targets with an SD lie within the "
+          f"study's mean ± 2 SD")
 
 
 # --- cspine run ------------------------------------------------------------------------------------
@@ -463,6 +506,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--moment-arms", action="store_true", help="add moment arms (mm) and capacity (N·m)")
     p.add_argument("--strength", action="store_true",
                    help="add isometric strength: the largest pad force (N) or moment (N·m) held in each exertion")
+    p.add_argument("--passive", action="store_true",
+                   help="add every level's passive moment-angle curve (ligaments and disc, muscles off) and its "
+                        "range of motion under each in-vitro study's test moment (Tables 2.14-2.16)")
     p.set_defaults(func=_info)
     _demo_parser(sub)
     _run_parser(sub)

@@ -57,3 +57,12 @@ def test_bench_storage_smoke(capsys, tmp_path):
                                                   "--json"], capsys))
     assert out["frames"] == 120 and out["within_precision"] and 0 < out["ratio"] < 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_passive_neck_smoke(capsys, tmp_path):
+    out = run_script("passive_neck", ["--out", str(tmp_path / "p.png"), "--csv", str(tmp_path / "p.csv")], capsys)
+    import pandas as pd
+    frame = pd.read_csv(tmp_path / "p.csv")
+    within = frame["within_2sd"].dropna().astype(bool)
+    assert f"{int(within.sum())} of {len(within)} targets" in out
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and len(frame) == 141
