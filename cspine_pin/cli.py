@@ -25,14 +25,16 @@ from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, Out
 from .files import check_output, remove_stale_temporaries, write_atomically
 from .io import EMG_UNIT_OPTIONS, read_trial_files
 from .io.gaps import MAX_GAP_S, describe_gaps, validate_max_gap
+from .io.manifest import load_trial, read_manifest
 from .model import NeckModel
+from .model.neck import DEFAULT_SPECIFIC_TENSION_N_CM2, validate_specific_tension
 from .names import HELMETS, SEXES, SUMMARY_COLUMNS
 from .pipeline import NeckEvaluator, run_trial
 from .solve.optimization import SOLVERS
 from .study.batch import check_workers, run_batch
 from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
 from .study.demo import report, run_demo
-from .study.strength import EXERTIONS, strength_table
+from .study.strength import EXERTIONS, calibrate_strength, strength_table
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (files.write_atomically)."""
@@ -48,7 +50,8 @@ def _urdf(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
+    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet,
+                           specific_tension_N_cm2=_tension(args))
     anat = Anatomy(neck)
     muscles = muscle_summary(anat)
     ligaments = [{"name": n, "level": lvl, "elements": int(np.sum(anat.ligaments.element_ligament == i))}
@@ -256,7 +259,8 @@ def _run(args: argparse.Namespace) -> int:
         raise InvalidInputError("--solver", f"unknown solver {args.solver!r}; known: {', '.join(SOLVERS)}")
     undriven, undriven_value = _undriven(args)
     trial = read_run_trial(args)
-    model = NeckModel.build(percentile=trial.subject.percentile, sex=trial.subject.sex, helmet=trial.helmet)
+    model = NeckModel.build(percentile=trial.subject.percentile, sex=trial.subject.sex, helmet=trial.helmet,
+                            specific_tension_N_cm2=_tension(args))
     options = {"soft": args.soft}
     if not args.plausibility:
         print("cspine run: warning: --no-plausibility: implausible motion (marker jumps, head-thorax angular "
@@ -319,6 +323,20 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+def _tension_option(group, batch: bool = False) -> None:
+    group.add_argument("--specific-tension", metavar="SIGMA", type=float,
+                       help="the muscles' maximal isometric stress σ_max, N/cm² (F_max = σ_max · PCSA), in (0, 200]; "
+                            + ("the manifest's specific_tension column overrides it per trial; " if batch else "")
+                            + f"default Table 3.6's {DEFAULT_SPECIFIC_TENSION_N_CM2:g}")
+
+
+def _tension(args: argparse.Namespace) -> float:
+    """--specific-tension, checked under its option's name."""
+    if args.specific_tension is None:
+        return DEFAULT_SPECIFIC_TENSION_N_CM2
+    return validate_specific_tension(args.specific_tension, "--specific-tension")
+
+
 def _soft_option(group) -> None:
     group.add_argument("--soft", action=argparse.BooleanOptionalAction, default=True,
                    help="a frame the muscles cannot balance gets the minimal moment residual, then the solver's cost "
@@ -375,6 +393,7 @@ def _run_parser(sub) -> None:
     g.add_argument("--helmet", choices=HELMETS, help="Table 5.1's conditions (default none, C3D: the file's)")
     g.add_argument("--percentile", type=float, help="stature percentile in (0, 100) (default 50)")
     g.add_argument("--sex", choices=SEXES, help="default male")
+    _tension_option(g)
     g = p.add_argument_group("solver")
     g.add_argument("--solver", default="emg_assisted", choices=tuple(SOLVERS), help="default emg_assisted")
     _soft_option(g)
@@ -405,6 +424,8 @@ def _batch(args: argparse.Namespace) -> int:
               else ""), flush=True)
 
     options = {"soft": args.soft}
+    if args.specific_tension is not None:
+        options["specific_tension"] = validate_specific_tension(args.specific_tension, "--specific-tension")
     result = run_batch(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
                        solver=args.solver, undriven=undriven, undriven_value=undriven_value, exact=args.exact,
                        force=args.force, progress=sys.stderr.isatty(), on_start=started, **options)
@@ -450,8 +471,49 @@ def _batch_parser(sub) -> None:
     g.add_argument("--undriven-value", metavar="X", type=float, help="activation of undriven muscles, fraction "
                                                                      "of MVE (implies --undriven constant)")
     _soft_option(g)
+    _tension_option(g, batch=True)
     g.add_argument("--exact", action="store_true", help="refine the posture so the skull orientation is exact")
     p.set_defaults(func=_batch)
+
+
+# --- cspine calibrate-strength ---------------------------------------------------------------------
+def _calibrate(args: argparse.Namespace) -> int:
+    manifest = read_manifest(args.manifest, solvers=SOLVERS, load_cell=True)
+    trials = [load_trial(spec, emg_required=False) for spec in manifest]
+    subjects = sorted({(t.subject.percentile, t.subject.sex, t.helmet) for t in trials})
+    if len(subjects) != 1:
+        raise InvalidInputError("manifest", "the MVC trials of one subject (percentile, sex, helmet), got "
+                                + "; ".join(f"{p:g} {s} {h}" for p, s, h in subjects))
+    percentile, sex, helmet = subjects[0]
+    model = NeckModel.build(percentile=percentile, sex=sex, helmet=helmet, specific_tension_N_cm2=_tension(args))
+    cal = calibrate_strength(model, trials)
+    if args.json:
+        print(json.dumps({"specific_tension_N_cm2": cal.specific_tension_N_cm2,
+                          "within_literature": cal.within_literature,
+                          "trials": [{"trial": f.trial, "mvc_N": f.peak_N, "model_N": load, "relative_error": float(e)}
+                                     for f, load, e in zip(cal.forces, cal.model_load_N, cal.relative_error)]},
+                         indent=2))
+    else:
+        print(cal.report())
+        print(f"use it: --specific-tension {cal.specific_tension_N_cm2:.1f} (cspine run, batch, info) or the "
+              "manifest's specific_tension column")
+    return 0
+
+
+def _calibrate_parser(sub) -> None:
+    p = sub.add_parser("calibrate-strength", help="fit σ_max so the model is as strong as a subject's MVC trials",
+                       description="Read a manifest of one subject's MVC trials (each with its load cell: the "
+                                   "force column, or LC_Fx/LC_Fy/LC_Fz in the C3D file, and its load point), take "
+                                   "each trial's peak force (its mean over the strongest 0.5 s) and fit the one "
+                                   "σ_max with which the model's isometric strength, every level balanced, "
+                                   "matches them in the least-squares sense; print it, its check against Table "
+                                   "3.6's 25-100 N/cm² and the fit per trial.",
+                       epilog="Exit status: 0 fitted (a value outside 25-100 is printed as OUTSIDE); 1 no σ_max "
+                              "in (0, 200] fits; 2 bad manifest or a trial without a load cell.")
+    p.add_argument("manifest", metavar="MANIFEST.csv", help="the MVC trials (docs/manifest.md)")
+    _tension_option(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_calibrate)
 
 
 # --- cspine demo -----------------------------------------------------------------------------------
@@ -502,6 +564,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and the maximal isometric moment of every level, --strength the largest "
                                    "load on the head the muscles hold with every level balanced.")
     _subject_options(p)
+    _tension_option(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--moment-arms", action="store_true", help="add moment arms (mm) and capacity (N·m)")
     p.add_argument("--strength", action="store_true",
@@ -511,6 +574,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "range of motion under each in-vitro study's test moment (Tables 2.14-2.16)")
     p.set_defaults(func=_info)
     _demo_parser(sub)
+    _calibrate_parser(sub)
     _run_parser(sub)
     _batch_parser(sub)
     p = sub.add_parser("bench", help="time the per-frame pipeline against the thesis's method",

@@ -19,3 +19,10 @@ def build(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -> 
 @pytest.fixture(scope="session")
 def neck() -> NeckModel:
     return build()
+
+
+@pytest.fixture(scope="session")
+def neck_evaluator(neck):
+    """A NeckEvaluator of the default model (its anatomy built once)."""
+    from cspine_pin.pipeline import NeckEvaluator
+    return NeckEvaluator(neck)

@@ -127,8 +127,10 @@ def _interrupted_cleanly(proc, out):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-3000:]
     assert err.strip().splitlines()[-1] == "cspine batch: interrupted" and "Traceback" not in err, err[-3000:]
-    alive = [p for p in psutil.process_iter(["status"]) if _in_group(p, proc.pid)]
-    assert not alive, f"processes of the interrupted batch survive: {alive}"
+    deadline = time.monotonic() + 10         # the workers' exit may trail the client's by a moment
+    while alive := [p for p in psutil.process_iter(["status"]) if _in_group(p, proc.pid)]:
+        assert time.monotonic() < deadline, f"processes of the interrupted batch survive: {alive}"
+        time.sleep(0.1)
     assert not [p for p in out.rglob(".*") if p.name != ".cspine-batch.lock"], list(out.rglob(".*"))
     status = pd.read_csv(out / "batch.csv").set_index("trial")["status"]
     for trial, value in status.items():

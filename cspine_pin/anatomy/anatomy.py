@@ -155,12 +155,13 @@ class Anatomy:
             evaluate it in a workspace of your own (``paths.create_data()``).
         rest_length_m: neutral lengths of all elements (muscle rest length, ligament ℓ/1.05).
         discs: DiscLaw; disc_levels: the levels with a disc; disc_index: their rotary q indices.
-        hill: Hill parameters (Table 3.6).
+        hill: Hill parameters (Table 3.6), σ_max the NeckModel's unless given.
     """
 
-    def __init__(self, neck: NeckModel, hill: HillParameters = HillParameters()) -> None:
+    def __init__(self, neck: NeckModel, hill: HillParameters | None = None) -> None:
         self.neck = neck
-        self.hill = hill
+        # σ_max is the subject's (NeckModel.specific_tension_N_cm2) unless explicit Hill parameters say otherwise
+        self.hill = hill if hill is not None else HillParameters(sigma_max_N_cm2=neck.specific_tension_N_cm2)
         self.model = pin.Model(neck.model)
         joint_of = {seg: self.model.getJointId(j) if j != "universe" else 0 for seg, j in SEGMENT_JOINT.items()}
         paths: list[list[PathPoint]] = []

@@ -29,6 +29,25 @@ LEVEL_CHILD: dict[str, str] = {"C0-C1": "skull", "C1-C2": "C1", "C2-C3": "C2", "
 LEVEL_PARENT: dict[str, str] = {"C0-C1": "C1", "C1-C2": "C2", "C2-C3": "C3", "C3-C4": "C4",
                                 "C4-C5": "C5", "C5-C6": "C6", "C6-C7": "C7", "C7-T1": "T1"}
 GRAVITY_M_S2 = 9.81
+#: σ_max, the muscles' maximal isometric stress (N/cm², F_max = σ_max · PCSA, eq 3.17): Table 3.6's 35.
+DEFAULT_SPECIFIC_TENSION_N_CM2 = 35.0
+#: The largest σ_max accepted (N/cm²): twice Table 3.6's upper bound of 100; a value beyond it is a unit slip.
+MAX_SPECIFIC_TENSION_N_CM2 = 200.0
+#: Table 3.6's range of σ_max in the literature (N/cm²), for a calibrated value's bounds check.
+SPECIFIC_TENSION_RANGE_N_CM2 = (25.0, 100.0)
+
+
+def validate_specific_tension(value: float, field: str = "specific_tension") -> float:
+    """σ_max in N/cm² as a float: a number in (0, :data:`MAX_SPECIFIC_TENSION_N_CM2`]."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(field, f"must be a number in N/cm², got {value!r}") from None
+    if not (0.0 < number <= MAX_SPECIFIC_TENSION_N_CM2):
+        raise InvalidInputError(field, f"must lie in (0, {MAX_SPECIFIC_TENSION_N_CM2:g}] N/cm² (Table 3.6: "
+                                       f"{SPECIFIC_TENSION_RANGE_N_CM2[0]:g}-{SPECIFIC_TENSION_RANGE_N_CM2[1]:g}), "
+                                       f"got {value!r}")
+    return number
 
 
 def validate_helmet(helmet: str) -> str:
@@ -79,6 +98,8 @@ class NeckModel:
         percentile, sex, helmet: the subject.
         scale_factors: eq 3.1 factors ``{segment: (cx, cy, cz)}``.
         levels: level names from the top, ``("C0-C1", ..., "C7-T1")``.
+        specific_tension_N_cm2: the muscles' σ_max (F_max = σ_max · PCSA), which the subject's
+            Anatomy takes; not in the URDF, which holds no muscles.
     """
 
     model: pin.Model
@@ -89,10 +110,12 @@ class NeckModel:
     helmet: str
     scale_factors: Mapping[str, np.ndarray]
     levels: tuple[str, ...] = LEVELS
+    specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2
 
     @classmethod
     def build(cls, percentile: float = 50.0, sex: str = "male", helmet: str = "none",
-              scale_factors: Mapping[str, Sequence[float]] | None = None) -> "NeckModel":
+              scale_factors: Mapping[str, Sequence[float]] | None = None,
+              specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2) -> "NeckModel":
         """Build the neck of a ``percentile`` ``sex`` subject wearing ``helmet``.
 
         Args:
@@ -100,8 +123,11 @@ class NeckModel:
             sex: ``"male"`` or ``"female"``.
             helmet: ``"none"``, ``"hOnly"``, ``"hNVG"`` or ``"hCW_NVG"`` (Table 5.1).
             scale_factors: optional explicit ``{segment: (cx, cy, cz)}`` overriding eq 3.1.
+            specific_tension_N_cm2: σ_max in (0, 200] N/cm² (default Table 3.6's 35; a subject's own
+                from :func:`cspine_pin.study.strength.calibrate_strength`).
         """
         percentile = validate_percentile(percentile)
+        specific_tension_N_cm2 = validate_specific_tension(specific_tension_N_cm2)
         text = urdf_text(percentile, sex, helmet, scale_factors)
         try:
             model = pin.buildModelFromXML(text)
@@ -114,7 +140,8 @@ class NeckModel:
         for m in (model, floating):
             m.gravity = pin.Motion(np.array([0.0, 0.0, -GRAVITY_M_S2]), np.zeros(3))
         built = cls(model, floating, text, percentile, sex, helmet,
-                    {k: np.asarray(v, dtype=float).copy() for k, v in factors.items()})
+                    {k: np.asarray(v, dtype=float).copy() for k, v in factors.items()},
+                    specific_tension_N_cm2=specific_tension_N_cm2)
         if model.nq != 48 or model.nv != 48:
             raise ModelBuildError(f"expected nq = nv = 48, got nq={model.nq}, nv={model.nv}")
         return built
@@ -198,5 +225,7 @@ class NeckModel:
         return posture_from_angles(self, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)[0]
 
     def __repr__(self) -> str:
+        tension = ("" if self.specific_tension_N_cm2 == DEFAULT_SPECIFIC_TENSION_N_CM2
+                   else f", σ_max {self.specific_tension_N_cm2:g} N/cm²")
         return (f"NeckModel({self.percentile:g}th-percentile {self.sex}, helmet={self.helmet!r}, "
-                f"{len(self.levels)} levels, nq={self.model.nq}, mass above T1 {self.total_mass_kg:.3f} kg)")
+                f"{len(self.levels)} levels, nq={self.model.nq}, mass above T1 {self.total_mass_kg:.3f} kg{tension})")

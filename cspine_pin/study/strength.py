@@ -26,10 +26,11 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import linprog
+from scipy.optimize import linprog, minimize_scalar
 
 from ..exceptions import ConvergenceError, InvalidInputError
-from ..model.neck import NeckModel
+from ..io.trial import Trial
+from ..model.neck import MAX_SPECIFIC_TENSION_N_CM2, SPECIFIC_TENSION_RANGE_N_CM2, NeckModel
 from ..pipeline import FrameProblem, NeckEvaluator
 
 #: The exertions: the load the pad exerts ON the head, in the skull frame (x anterior, y left,
@@ -87,22 +88,46 @@ def load_problem(evaluator: NeckEvaluator, exertion: str) -> tuple[FrameProblem,
     and without it: exact, RNEA being affine in the external load at a fixed posture.
     """
     _check(exertion)
-    neck = evaluator.neck
     direction, point = EXERTIONS[exertion]
+    scale = np.asarray(evaluator.neck.scale_factors["skull"], dtype=float)
+    return _unit_load_problem(evaluator, np.asarray(direction, dtype=float),
+                              None if point is None else np.asarray(point, dtype=float) * scale)
+
+
+def _unit_load_problem(evaluator: NeckEvaluator, direction: np.ndarray, point_in_skull_m: np.ndarray | None
+                       ) -> tuple[FrameProblem, np.ndarray, np.ndarray]:
+    """:func:`load_problem` of a unit load along ``direction`` (skull frame) at ``point_in_skull_m``
+    (m), or a unit moment about ``direction`` when the point is None."""
+    neck = evaluator.neck
     q = np.repeat(neck.neutral()[None], 2, axis=0)
     zero = np.zeros_like(q)
-    unit = np.stack([np.zeros(3), np.asarray(direction, dtype=float)])
-    if point is None:
+    unit = np.stack([np.zeros(3), direction])
+    if point_in_skull_m is None:
         loads = evaluator.dynamics.compute(q, zero, zero, external_moment_Nm=unit, external_frame="skull")
     else:
-        p = np.asarray(point, dtype=float) * np.asarray(neck.scale_factors["skull"], dtype=float)
-        loads = evaluator.dynamics.compute(q, zero, zero, external_force_N=unit, external_point_in_skull_m=p,
-                                           external_frame="skull")
+        loads = evaluator.dynamics.compute(q, zero, zero, external_force_N=unit,
+                                           external_point_in_skull_m=point_in_skull_m, external_frame="skull")
     problems = evaluator.frames(q, zero, loads.tau, np.ones((2, evaluator.n_muscle)))
     per_unit = problems.b_Nm[1] - problems.b_Nm[0]
     # what the neck must add at each centre to hold the unit load (= minus the load's moment about it)
     moment = loads.moment_Nm[1] - loads.moment_Nm[0]
     return problems, per_unit, moment
+
+
+def _largest_load(problems: FrameProblem, per_unit: np.ndarray, floor: float, tension_scale: float = 1.0):
+    """The LP of the module docstring (HiGHS's result), the muscles' forces scaled by ``tension_scale``
+    (σ_max over the model's: F_max, hence the active capacity and the passive force, is ∝ σ_max)."""
+    A, b0 = problems.A_muscle[0], problems.b_Nm[0]
+    capacity = tension_scale * problems.force_active_N[0]
+    passive = tension_scale * problems.force_passive_N[0]
+    n = A.shape[1]
+    # variables [a (n), F]; equality A C a - F (b1 - b0) = b0 - A F_passive
+    a_eq = np.hstack([A * capacity, -per_unit[:, None]])
+    b_eq = b0 - A @ passive
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    bounds = [(floor, 1.0)] * n + [(0.0, None)]
+    return linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
 
 
 def isometric_strength(model: NeckModel, exertion: str, *, evaluator: NeckEvaluator | None = None,
@@ -119,16 +144,7 @@ def isometric_strength(model: NeckModel, exertion: str, *, evaluator: NeckEvalua
         raise InvalidInputError("floor", f"must lie in [0, 1), got {floor!r}")
     ev = evaluator or NeckEvaluator(model)
     problems, per_unit, unit_moment = load_problem(ev, exertion)
-    A, b0 = problems.A_muscle[0], problems.b_Nm[0]
-    capacity, passive = problems.force_active_N[0], problems.force_passive_N[0]
-    n = A.shape[1]
-    # variables [a (n), F]; equality A C a - F (b1 - b0) = b0 - A F_passive
-    a_eq = np.hstack([A * capacity, -per_unit[:, None]])
-    b_eq = b0 - A @ passive
-    cost = np.zeros(n + 1)
-    cost[-1] = -1.0
-    bounds = [(floor, 1.0)] * n + [(0.0, None)]
-    res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
+    res = _largest_load(problems, per_unit, floor)
     if res.status == 2:
         raise InvalidInputError("model", f"{exertion}: the muscles cannot hold the neutral posture even without a load"
                                          + (f" (activation floor {floor})" if floor else ""))
@@ -136,6 +152,7 @@ def isometric_strength(model: NeckModel, exertion: str, *, evaluator: NeckEvalua
         raise ConvergenceError(f"{exertion}: the load is unbounded (the load does not load the neck?)")
     if res.status != 0:
         raise ConvergenceError(f"{exertion}: HiGHS stopped: {res.message}")
+    n = problems.A_muscle.shape[2]
     load = float(res.x[-1])
     k, sign, dof = _AXIS[exertion]
     # the levels whose equilibrium about the exertion's axis binds: the duals of those rows
@@ -143,6 +160,144 @@ def isometric_strength(model: NeckModel, exertion: str, *, evaluator: NeckEvalua
     limiting = tuple(lvl for lvl, d in zip(model.levels, duals) if d >= _LIMITING * duals.max()) if duals.max() > 0 else ()
     moments = {lvl: float(sign * load * unit_moment[i, k]) for i, lvl in enumerate(model.levels)}
     return StrengthResult(exertion, load, moments, limiting, res.x[:n].copy())
+
+
+#: The window over which an MVC trial's force is averaged for its peak (s): the largest mean over any
+#: window this long, as strength studies report a sustained maximum rather than a spike.
+MVC_WINDOW_S = 0.5
+#: σ_max the calibration searches (N/cm²): the model's accepted range.
+CALIBRATION_BOUNDS_N_CM2 = (1.0, MAX_SPECIFIC_TENSION_N_CM2)
+
+
+@dataclasses.dataclass(frozen=True)
+class MvcForce:
+    """An MVC trial's peak force on the head: its mean over the strongest :data:`MVC_WINDOW_S`.
+
+    Attributes:
+        trial: the trial's name.
+        peak_N: the magnitude of the mean force over the window.
+        direction: (3,) its unit direction, skull frame; point_in_skull_m: (3,) its mean point (m).
+        window_s: (start, end) of the window on the trial's clock.
+    """
+
+    trial: str
+    peak_N: float
+    direction: np.ndarray
+    point_in_skull_m: np.ndarray
+    window_s: tuple[float, float]
+
+
+def mvc_force(trial: Trial) -> MvcForce:
+    """The peak of an MVC trial's load-cell force (:class:`MvcForce`); InvalidInputError naming the
+    field when the trial has no load cell, no load point, or is shorter than the window."""
+    name = trial.name or "trial"
+    if trial.external_force_N is None:
+        raise InvalidInputError(f"{name}: external_force_N", "an MVC trial needs its load cell's force (a "
+                                "manifest's force column, or LC_Fx/LC_Fy/LC_Fz in its C3D file)")
+    if trial.external_point_in_skull_m is None:
+        raise InvalidInputError(f"{name}: external_point_in_skull_m", "an MVC trial needs the point the load "
+                                "cell pushes on (the manifest's load_point_x_m/y_m/z_m)")
+    if trial.external_frame != "skull":
+        raise InvalidInputError(f"{name}: external_frame", f"the calibration takes the force in the skull frame, "
+                                                           f"not {trial.external_frame!r}")
+    force = np.asarray(trial.external_force_N, dtype=float)
+    width = max(1, int(round(MVC_WINDOW_S * trial.rate_hz)))
+    if len(force) < width:
+        raise InvalidInputError(f"{name}: external_force_N", f"{len(force)} frames, shorter than the "
+                                                             f"{MVC_WINDOW_S:g} s window of a peak")
+    if not np.all(np.isfinite(force)):
+        raise InvalidInputError(f"{name}: external_force_N", "NaN in the load cell's force")
+    kernel = np.ones(width) / width
+    mean = np.stack([np.convolve(force[:, k], kernel, mode="valid") for k in range(3)], axis=1)
+    start = int(np.argmax(np.linalg.norm(mean, axis=1)))
+    peak = mean[start]
+    size = float(np.linalg.norm(peak))
+    if size <= 0.0:
+        raise InvalidInputError(f"{name}: external_force_N", "the load cell's force is zero throughout")
+    point = np.asarray(trial.external_point_in_skull_m, dtype=float)[start:start + width].mean(axis=0)
+    t = trial.time_s
+    return MvcForce(name, size, peak / size, point, (float(t[start]), float(t[start + width - 1])))
+
+
+@dataclasses.dataclass(frozen=True)
+class StrengthCalibration:
+    """σ_max fitted so that the model's strength matches a subject's MVC forces (:func:`calibrate_strength`).
+
+    Attributes:
+        specific_tension_N_cm2: the fitted σ_max (one value, every muscle).
+        model_specific_tension_N_cm2: the σ_max of the model it was fitted on.
+        forces: the MVC peaks it was fitted to.
+        model_load_N: the calibrated model's strength along each MVC force (same order).
+        within_literature: whether σ_max lies within Table 3.6's 25-100 N/cm².
+    """
+
+    specific_tension_N_cm2: float
+    model_specific_tension_N_cm2: float
+    forces: tuple[MvcForce, ...]
+    model_load_N: tuple[float, ...]
+    within_literature: bool
+
+    @property
+    def relative_error(self) -> np.ndarray:
+        """Calibrated model strength over MVC force, minus 1, per trial."""
+        return np.array(self.model_load_N) / np.array([f.peak_N for f in self.forces]) - 1.0
+
+    def report(self) -> str:
+        """The calibrated value, its bounds check and the per-trial fit, as lines of text."""
+        lo, hi = SPECIFIC_TENSION_RANGE_N_CM2
+        check = "within" if self.within_literature else "OUTSIDE"
+        lines = [f"specific tension σ_max = {self.specific_tension_N_cm2:.1f} N/cm² ({check} Table 3.6's "
+                 f"{lo:g}-{hi:g}; the model had {self.model_specific_tension_N_cm2:g})",
+                 f"{'MVC trial':36s} {'MVC N':>8s} {'model N':>8s} {'error':>7s}"]
+        for f, load, err in zip(self.forces, self.model_load_N, self.relative_error):
+            lines.append(f"{f.trial:36s} {f.peak_N:8.1f} {load:8.1f} {100 * err:+6.1f} %")
+        return "\n".join(lines)
+
+
+def calibrate_strength(model: NeckModel, mvc_trials: Sequence[Trial], *, evaluator: NeckEvaluator | None = None,
+                       floor: float = 0.0) -> StrengthCalibration:
+    """The σ_max (one value for every muscle) with which the model's isometric strength, every level
+    balanced, matches the subject's MVC forces: least squares of the relative errors.
+
+    Each trial's peak force (:func:`mvc_force`: its direction, point and size) is held by the model in
+    the neutral posture; the model's strength along it is the LP of :func:`isometric_strength`, in
+    which the muscles' forces scale with σ_max, so one set of frame problems per trial serves every
+    σ_max tried.  Build the calibrated model with ``NeckModel.build(...,
+    specific_tension_N_cm2=result.specific_tension_N_cm2)``.
+
+    Raises InvalidInputError for a trial without a load cell (naming it) or no trials, and
+    ConvergenceError when no σ_max in (0, 200] N/cm² fits (the MVC forces beyond what the model can
+    hold at 200, or a load the model cannot hold at any).
+    """
+    trials = list(mvc_trials)
+    if not trials:
+        raise InvalidInputError("mvc_trials", "no MVC trials to calibrate on")
+    if not 0.0 <= floor < 1.0:
+        raise InvalidInputError("floor", f"must lie in [0, 1), got {floor!r}")
+    forces = tuple(mvc_force(t) for t in trials)
+    ev = evaluator or NeckEvaluator(model)
+    sigma0 = model.specific_tension_N_cm2
+    problems = [_unit_load_problem(ev, f.direction, f.point_in_skull_m)[:2] for f in forces]
+
+    def loads(sigma: float) -> np.ndarray:
+        out = []
+        for pr, per_unit in problems:
+            res = _largest_load(pr, per_unit, floor, sigma / sigma0)
+            out.append(float(res.x[-1]) if res.status == 0 else 0.0)   # infeasible: holds nothing
+        return np.array(out)
+
+    peaks = np.array([f.peak_N for f in forces])
+    lo, hi = CALIBRATION_BOUNDS_N_CM2
+    fit = minimize_scalar(lambda sigma: float(np.sum((loads(sigma) / peaks - 1.0) ** 2)), bounds=(lo, hi),
+                          method="bounded", options={"xatol": 1e-3})
+    sigma = float(fit.x)
+    held = loads(sigma)
+    if not fit.success or sigma > hi - 1e-2 or sigma < lo + 1e-2 or not np.all(held > 0):
+        raise ConvergenceError(f"specific_tension: no σ_max in ({lo:g}, {hi:g}] N/cm² makes the model as strong as "
+                               f"the MVC forces ({', '.join(f'{p:.0f} N' for p in peaks)}); the best, "
+                               f"{sigma:.1f} N/cm², holds {', '.join(f'{h:.0f} N' for h in held)}")
+    lit_lo, lit_hi = SPECIFIC_TENSION_RANGE_N_CM2
+    return StrengthCalibration(sigma, sigma0, forces, tuple(float(h) for h in held), lit_lo <= sigma <= lit_hi)
 
 
 def strength_table(model: NeckModel, *, evaluator: NeckEvaluator | None = None, floor: float = 0.0,

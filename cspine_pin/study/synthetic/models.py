@@ -7,22 +7,24 @@ import numpy as np
 
 from ...anatomy.anatomy import MuscleTable
 from ...io.trial import Subject
-from ...model.neck import NeckModel
+from ...model.neck import DEFAULT_SPECIFIC_TENSION_N_CM2, NeckModel, validate_specific_tension
 from ...pipeline import FrameProblem, NeckEvaluator
 
 
 class SubjectModels:
-    """The NeckModel and NeckEvaluator of one subject (percentile, sex) under each helmet, built on first use."""
+    """The NeckModel and NeckEvaluator of one subject (percentile, sex, σ_max) under each helmet, built on first use."""
 
-    def __init__(self, subject: Subject) -> None:
+    def __init__(self, subject: Subject, specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2) -> None:
         self.subject = subject
+        self.specific_tension_N_cm2 = validate_specific_tension(specific_tension_N_cm2)
         self._models: dict[str, NeckModel] = {}
         self._evaluators: dict[str, NeckEvaluator] = {}
 
     def model(self, helmet: str = "none") -> NeckModel:
         """The subject's NeckModel wearing ``helmet`` (built once)."""
         if helmet not in self._models:
-            self._models[helmet] = NeckModel.build(self.subject.percentile, self.subject.sex, helmet)
+            self._models[helmet] = NeckModel.build(self.subject.percentile, self.subject.sex, helmet,
+                                                   specific_tension_N_cm2=self.specific_tension_N_cm2)
         return self._models[helmet]
 
     def evaluator(self, helmet: str = "none") -> NeckEvaluator:
