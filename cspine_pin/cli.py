@@ -34,7 +34,7 @@ from .solve.optimization import SOLVERS
 from .study.batch import check_workers, run_batch
 from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
 from .study.demo import report, run_demo
-from .study.strength import EXERTIONS, calibrate_strength, strength_table
+from .study.strength import CALIBRATION_GROUPS, EXERTIONS, calibrate_strength, strength_table
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (files.write_atomically)."""
@@ -50,8 +50,7 @@ def _urdf(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet,
-                           specific_tension_N_cm2=_tension(args))
+    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet, **_tension(args))
     anat = Anatomy(neck)
     muscles = muscle_summary(anat)
     ligaments = [{"name": n, "level": lvl, "elements": int(np.sum(anat.ligaments.element_ligament == i))}
@@ -260,7 +259,7 @@ def _run(args: argparse.Namespace) -> int:
     undriven, undriven_value = _undriven(args)
     trial = read_run_trial(args)
     model = NeckModel.build(percentile=trial.subject.percentile, sex=trial.subject.sex, helmet=trial.helmet,
-                            specific_tension_N_cm2=_tension(args))
+                            **_tension(args))
     options = {"soft": args.soft}
     if not args.plausibility:
         print("cspine run: warning: --no-plausibility: implausible motion (marker jumps, head-thorax angular "
@@ -328,13 +327,19 @@ def _tension_option(group, batch: bool = False) -> None:
                        help="the muscles' maximal isometric stress σ_max, N/cm² (F_max = σ_max · PCSA), in (0, 200]; "
                             + ("the manifest's specific_tension column overrides it per trial; " if batch else "")
                             + f"default Table 3.6's {DEFAULT_SPECIFIC_TENSION_N_CM2:g}")
+    group.add_argument("--flexor-specific-tension", metavar="SIGMA", type=float,
+                       help="the flexors' own σ_max (muscles whose actions include flexion), N/cm²; default the "
+                            "same as --specific-tension")
 
 
-def _tension(args: argparse.Namespace) -> float:
-    """--specific-tension, checked under its option's name."""
-    if args.specific_tension is None:
-        return DEFAULT_SPECIFIC_TENSION_N_CM2
-    return validate_specific_tension(args.specific_tension, "--specific-tension")
+def _tension(args: argparse.Namespace) -> dict[str, float | None]:
+    """NeckModel.build's σ_max keywords from --specific-tension and --flexor-specific-tension, checked
+    under the options' names."""
+    sigma = (DEFAULT_SPECIFIC_TENSION_N_CM2 if args.specific_tension is None
+             else validate_specific_tension(args.specific_tension, "--specific-tension"))
+    flexors = (None if args.flexor_specific_tension is None
+               else validate_specific_tension(args.flexor_specific_tension, "--flexor-specific-tension"))
+    return {"specific_tension_N_cm2": sigma, "flexor_specific_tension_N_cm2": flexors}
 
 
 def _soft_option(group) -> None:
@@ -424,8 +429,10 @@ def _batch(args: argparse.Namespace) -> int:
               else ""), flush=True)
 
     options = {"soft": args.soft}
+    tension = _tension(args)
     if args.specific_tension is not None:
-        options["specific_tension"] = validate_specific_tension(args.specific_tension, "--specific-tension")
+        options["specific_tension"] = tension["specific_tension_N_cm2"]
+    options["flexor_specific_tension"] = tension["flexor_specific_tension_N_cm2"]
     result = run_batch(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
                        solver=args.solver, undriven=undriven, undriven_value=undriven_value, exact=args.exact,
                        force=args.force, progress=sys.stderr.isatty(), on_start=started, **options)
@@ -485,18 +492,22 @@ def _calibrate(args: argparse.Namespace) -> int:
         raise InvalidInputError("manifest", "the MVC trials of one subject (percentile, sex, helmet), got "
                                 + "; ".join(f"{p:g} {s} {h}" for p, s, h in subjects))
     percentile, sex, helmet = subjects[0]
-    model = NeckModel.build(percentile=percentile, sex=sex, helmet=helmet, specific_tension_N_cm2=_tension(args))
-    cal = calibrate_strength(model, trials)
+    model = NeckModel.build(percentile=percentile, sex=sex, helmet=helmet, **_tension(args))
+    cal = calibrate_strength(model, trials, groups=args.groups)
     if args.json:
         print(json.dumps({"specific_tension_N_cm2": cal.specific_tension_N_cm2,
+                          "flexor_specific_tension_N_cm2": cal.flexor_specific_tension_N_cm2,
                           "within_literature": cal.within_literature,
                           "trials": [{"trial": f.trial, "mvc_N": f.peak_N, "model_N": load, "relative_error": float(e)}
                                      for f, load, e in zip(cal.forces, cal.model_load_N, cal.relative_error)]},
                          indent=2))
     else:
         print(cal.report())
-        print(f"use it: --specific-tension {cal.specific_tension_N_cm2:.1f} (cspine run, batch, info) or the "
-              "manifest's specific_tension column")
+        use = f"--specific-tension {cal.specific_tension_N_cm2:.1f}"
+        if cal.flexor_specific_tension_N_cm2 is not None:
+            use += f" --flexor-specific-tension {cal.flexor_specific_tension_N_cm2:.1f}"
+        print(f"use it: {use} (cspine run, batch, info) or the manifest's specific_tension and "
+              "flexor_specific_tension columns")
     return 0
 
 
@@ -511,6 +522,9 @@ def _calibrate_parser(sub) -> None:
                        epilog="Exit status: 0 fitted (a value outside 25-100 is printed as OUTSIDE); 1 no σ_max "
                               "in (0, 200] fits; 2 bad manifest or a trial without a load cell.")
     p.add_argument("manifest", metavar="MANIFEST.csv", help="the MVC trials (docs/manifest.md)")
+    p.add_argument("--groups", choices=CALIBRATION_GROUPS, default="one",
+                   help="one σ_max for every muscle (default), or flexors: the flexors' own beside the others' "
+                        "(needs MVC trials in flexion and another direction)")
     _tension_option(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_calibrate)

@@ -485,7 +485,9 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                 "disc": list(anat.disc_levels), "rotation": list(ROTATIONS)},
         attrs={"solver": solver, "soft": int(bool(solver_options.get("soft"))),
                "emg_masked_channels": ",".join(masked_channels), "undriven": undriven_said, "trial": trial.name, "model": repr(model), "helmet": model.helmet,
-               "specific_tension_N_cm2": float(anat.hill.sigma_max_N_cm2), "exact_kinematics": int(exact), "plausibility": int(bool(plausibility)), "sign_convention": "compression > 0 pressing the bones together; "
+               "specific_tension_N_cm2": float(anat.hill.sigma_max_N_cm2),
+               "flexor_specific_tension_N_cm2": float(anat.muscles.specific_tension_N_cm2[anat.muscles.flexor][0]),
+               "exact_kinematics": int(exact), "plausibility": int(bool(plausibility)), "sign_convention": "compression > 0 pressing the bones together; "
                "ap_shear > 0 anterior; ml_shear > 0 toward the right; force of the inferior on the superior vertebra, "
                "level frame"},
     )

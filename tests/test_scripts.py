@@ -66,3 +66,17 @@ def test_passive_neck_smoke(capsys, tmp_path):
     within = frame["within_2sd"].dropna().astype(bool)
     assert f"{int(within.sum())} of {len(within)} targets" in out
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and len(frame) == 141
+
+
+def test_mvc_validation_smoke():
+    spec = importlib.util.spec_from_file_location("mvc_validation", SCRIPTS / "mvc_validation.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    # the literature's values solved from §4.3.2's ratio and difference pairs
+    assert module.CHOI_COMPRESSION_N["extension"] == pytest.approx(1740.0)
+    assert module.THESIS_COMPRESSION_N["extension"] - module.CHOI_COMPRESSION_N["extension"] == pytest.approx(348.0)
+    assert module.CHOI_AP_SHEAR_N["extension"] == pytest.approx(9.0 * module.THESIS_AP_SHEAR_N["extension"])
+    out = module.validate(exertions=("extension",))
+    (row,) = out["rows"]
+    assert row["exertion"] == "extension" and row["solved_fraction"] == 1.0 and row["compression_N"] > row["mvc_N"]
+    assert out["flexor_specific_tension_N_cm2"] is None and 1.0 < out["specific_tension_N_cm2"] < 200.0

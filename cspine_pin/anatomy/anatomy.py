@@ -24,7 +24,7 @@ from .paths import PathPoint, PathSet
 from ..model.range_of_motion import LEVELS
 from ..resources import FrozenDict, anatomy as load_yaml
 from ..model.scaling import SEGMENTS
-from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length, max_isometric_force_N
+from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length
 
 #: Pinocchio body joint of each segment in the fixed-base model (T1 is the root body).
 SEGMENT_JOINT = {"T1": "universe", **{seg: f"{lvl.replace('-', '_')}_axial_rotation"
@@ -101,6 +101,8 @@ class MuscleTable:
 
     names/sides: per muscle; element_*: per element.  pcsa_cm2 is the muscle's; an element's
     share is pcsa_cm2 / elements.  actions: per muscle, the expected moment signs (for tests).
+    specific_tension_N_cm2: per muscle, its σ_max (F_max = σ_max · PCSA); flexor: per muscle,
+    whether its actions include flexion (the group a separate flexors' σ_max applies to).
     """
 
     names: tuple[str, ...]
@@ -113,6 +115,8 @@ class MuscleTable:
     element_pcsa_cm2: np.ndarray
     element_f_max_N: np.ndarray
     element_levels: tuple[tuple[str, ...], ...]
+    specific_tension_N_cm2: np.ndarray
+    flexor: np.ndarray
 
     @property
     def n_elements(self) -> int:
@@ -209,9 +213,14 @@ class Anatomy:
                     e_pcsa.append(float(entry["pcsa_cm2"]) / len(elements))
                     e_levels.append(tuple(levels_crossed(list(segs))))
         e_pcsa_arr = np.array(e_pcsa)
+        flexor = np.array([any(a["dof"] == "flexion" and a["sign"] > 0 for a in acts) for acts in m_actions])
+        sigma = np.full(len(m_names), self.hill.sigma_max_N_cm2)
+        if self.neck.flexor_specific_tension_N_cm2 is not None:
+            sigma[flexor] = self.neck.flexor_specific_tension_N_cm2
+        e_muscle_arr = np.array(e_muscle, dtype=int)
         return MuscleTable(tuple(m_names), tuple(m_sides), np.array(m_pcsa), tuple(m_groups), tuple(m_actions),
-                           tuple(e_names), np.array(e_muscle, dtype=int), e_pcsa_arr,
-                           max_isometric_force_N(e_pcsa_arr, self.hill), tuple(e_levels))
+                           tuple(e_names), e_muscle_arr, e_pcsa_arr, sigma[e_muscle_arr] * e_pcsa_arr,
+                           tuple(e_levels), sigma, flexor)
 
     def _load_ligaments(self, point, paths, names, neck: NeckModel) -> LigamentTable:
         data = load_yaml("ligaments.yaml")
@@ -315,7 +324,7 @@ def muscle_summary(anat: Anatomy, q: np.ndarray | None = None) -> list[dict[str,
             mean = (w[:, None] * arms[crossing, li, :]).sum(axis=0) / w.sum()
             arm[lvl] = {"flexion": float(mean[0]), "lateral_bending": float(mean[1]), "axial_rotation": float(mean[2])}
         out.append({"name": name, "side": side, "elements": int(len(idx)), "pcsa_cm2": float(t.pcsa_cm2[mi]),
-                    "f_max_N": float(max_isometric_force_N(t.pcsa_cm2[mi], anat.hill)), "moment_arm_mm": arm})
+                    "f_max_N": float(t.specific_tension_N_cm2[mi] * t.pcsa_cm2[mi]), "moment_arm_mm": arm})
     return out
 
 

@@ -46,8 +46,8 @@ LOAD_POINT_COLUMNS: tuple[str, ...] = ("load_point_x_m", "load_point_y_m", "load
 LOAD_CELL_COLUMNS: tuple[str, ...] = ("force", "force_frame", *LOAD_POINT_COLUMNS)
 READER_COLUMNS: tuple[str, ...] = ("angles_rate", "angles_columns", "emg_rate", "emg_channels", "emg_units",
                                    "exclude_channels", "markers", "max_gap_s")
-RUN_COLUMNS: tuple[str, ...] = ("solver", "undriven", "undriven_value", "specific_tension", "hold_start_s",
-                                "hold_end_s")
+RUN_COLUMNS: tuple[str, ...] = ("solver", "undriven", "undriven_value", "specific_tension",
+                                "flexor_specific_tension", "hold_start_s", "hold_end_s")
 SUBJECT_COLUMNS: tuple[str, ...] = ("helmet", "percentile", "sex")
 #: Columns that describe a trial's condition and are carried into summary.csv, as are unknown ones.
 CONDITION_COLUMNS: tuple[str, ...] = ("subject", *SUBJECT_COLUMNS, "posture", "repetition")
@@ -93,6 +93,7 @@ class TrialSpec:
     undriven: str | None = None
     undriven_value: float | None = None
     specific_tension: float | None = None
+    flexor_specific_tension: float | None = None
     hold_start_s: float | None = None
     hold_end_s: float | None = None
     conditions: Mapping[str, str] = dataclasses.field(default_factory=dict, hash=False)
@@ -278,9 +279,9 @@ def _options(r: _Row, solvers: Collection[str] | None) -> dict[str, Any]:
             raise r.fail("undriven_value", f"applies to the constant rule, not {fields['undriven']}")
         r.checked("undriven_value", functools.partial(validate_undriven, "constant", value))
         fields["undriven_value"] = value
-    if "specific_tension" in given:
-        fields["specific_tension"] = r.checked("specific_tension", functools.partial(
-            validate_specific_tension, r.number("specific_tension")))
+    for column in ("specific_tension", "flexor_specific_tension"):
+        if column in given:
+            fields[column] = r.checked(column, functools.partial(validate_specific_tension, r.number(column), column))
     for column in ("hold_start_s", "hold_end_s"):
         if column in given:
             fields[column] = r.number(column)

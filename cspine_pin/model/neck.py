@@ -100,6 +100,8 @@ class NeckModel:
         levels: level names from the top, ``("C0-C1", ..., "C7-T1")``.
         specific_tension_N_cm2: the muscles' σ_max (F_max = σ_max · PCSA), which the subject's
             Anatomy takes; not in the URDF, which holds no muscles.
+        flexor_specific_tension_N_cm2: σ_max of the flexors alone (the muscles whose actions in
+            models/anatomy/muscles.yaml include flexion), or None for the same as every muscle's.
     """
 
     model: pin.Model
@@ -111,11 +113,13 @@ class NeckModel:
     scale_factors: Mapping[str, np.ndarray]
     levels: tuple[str, ...] = LEVELS
     specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2
+    flexor_specific_tension_N_cm2: float | None = None
 
     @classmethod
     def build(cls, percentile: float = 50.0, sex: str = "male", helmet: str = "none",
               scale_factors: Mapping[str, Sequence[float]] | None = None,
-              specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2) -> "NeckModel":
+              specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2,
+              flexor_specific_tension_N_cm2: float | None = None) -> "NeckModel":
         """Build the neck of a ``percentile`` ``sex`` subject wearing ``helmet``.
 
         Args:
@@ -125,9 +129,13 @@ class NeckModel:
             scale_factors: optional explicit ``{segment: (cx, cy, cz)}`` overriding eq 3.1.
             specific_tension_N_cm2: σ_max in (0, 200] N/cm² (default Table 3.6's 35; a subject's own
                 from :func:`cspine_pin.study.strength.calibrate_strength`).
+            flexor_specific_tension_N_cm2: the flexors' own σ_max, same range (default: σ_max).
         """
         percentile = validate_percentile(percentile)
         specific_tension_N_cm2 = validate_specific_tension(specific_tension_N_cm2)
+        if flexor_specific_tension_N_cm2 is not None:
+            flexor_specific_tension_N_cm2 = validate_specific_tension(flexor_specific_tension_N_cm2,
+                                                                      "flexor_specific_tension")
         text = urdf_text(percentile, sex, helmet, scale_factors)
         try:
             model = pin.buildModelFromXML(text)
@@ -141,7 +149,8 @@ class NeckModel:
             m.gravity = pin.Motion(np.array([0.0, 0.0, -GRAVITY_M_S2]), np.zeros(3))
         built = cls(model, floating, text, percentile, sex, helmet,
                     {k: np.asarray(v, dtype=float).copy() for k, v in factors.items()},
-                    specific_tension_N_cm2=specific_tension_N_cm2)
+                    specific_tension_N_cm2=specific_tension_N_cm2,
+                    flexor_specific_tension_N_cm2=flexor_specific_tension_N_cm2)
         if model.nq != 48 or model.nv != 48:
             raise ModelBuildError(f"expected nq = nv = 48, got nq={model.nq}, nv={model.nv}")
         return built
@@ -227,5 +236,7 @@ class NeckModel:
     def __repr__(self) -> str:
         tension = ("" if self.specific_tension_N_cm2 == DEFAULT_SPECIFIC_TENSION_N_CM2
                    else f", σ_max {self.specific_tension_N_cm2:g} N/cm²")
+        if self.flexor_specific_tension_N_cm2 is not None:
+            tension += f", flexors' σ_max {self.flexor_specific_tension_N_cm2:g} N/cm²"
         return (f"NeckModel({self.percentile:g}th-percentile {self.sex}, helmet={self.helmet!r}, "
                 f"{len(self.levels)} levels, nq={self.model.nq}, mass above T1 {self.total_mass_kg:.3f} kg{tension})")

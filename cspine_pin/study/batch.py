@@ -89,21 +89,25 @@ class RunSettings:
     exact: bool = False
     solver_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     specific_tension: float | None = None
+    flexor_specific_tension: float | None = None
 
     def for_trial(self, spec: TrialSpec) -> dict[str, Any]:
         """run_trial's solver, undriven and undriven_value for this trial (the row's pair replaces the
-        batch's) and the model's σ_max (the row's, else the batch's, else Table 3.6's)."""
+        batch's) and the model's σ_max and flexors' σ_max (the row's, else the batch's, else Table 3.6's
+        and the same)."""
         if spec.undriven is not None or spec.undriven_value is not None:
             rule, value = spec.undriven or "constant", spec.undriven_value
         else:
             rule, value = self.undriven, self.undriven_value
         tension = next(t for t in (spec.specific_tension, self.specific_tension, DEFAULT_SPECIFIC_TENSION_N_CM2)
                        if t is not None)
+        flexors = spec.flexor_specific_tension if spec.flexor_specific_tension is not None else \
+            self.flexor_specific_tension
         return {"solver": spec.solver or self.solver, "undriven": rule, "undriven_value": value,
-                "specific_tension": float(tension)}
+                "specific_tension": float(tension), "flexor_specific_tension": flexors}
 
 
-_SUBJECTS: collections.OrderedDict[tuple[float, str, str, float], tuple[NeckModel, Anatomy]] = collections.OrderedDict()
+_SUBJECTS: collections.OrderedDict[tuple, tuple[NeckModel, Anatomy]] = collections.OrderedDict()
 #: Held while a subject is looked up or built.  The build runs xacro, which keeps its include stack
 #: and included files in module globals (``xacro.filestack``, ``xacro.all_includes``): two builds at
 #: once in one process would mix them.  Held for the look-up too, so that a subject two threads ask
@@ -121,15 +125,17 @@ _NETCDF_LOCK = threading.Lock()
 
 
 def subject(percentile: float, sex: str, helmet: str,
-            specific_tension: float = DEFAULT_SPECIFIC_TENSION_N_CM2) -> tuple[NeckModel, Anatomy]:
+            specific_tension: float = DEFAULT_SPECIFIC_TENSION_N_CM2,
+            flexor_specific_tension: float | None = None) -> tuple[NeckModel, Anatomy]:
     """This process's model and anatomy of a subject, built on first use and kept (at most
     CACHED_SUBJECTS, the least recently used dropped).  Both are descriptions, never changed:
     every thread shares them, each trial with its own :class:`NeckEvaluator`."""
-    key = (float(percentile), sex, helmet, float(specific_tension))
+    key = (float(percentile), sex, helmet, float(specific_tension), flexor_specific_tension)
     with _SUBJECTS_LOCK:
         if key not in _SUBJECTS:
             neck = NeckModel.build(percentile=percentile, sex=sex, helmet=helmet,
-                                   specific_tension_N_cm2=specific_tension)
+                                   specific_tension_N_cm2=specific_tension,
+                                   flexor_specific_tension_N_cm2=flexor_specific_tension)
             _SUBJECTS[key] = (neck, Anatomy(neck))
             while len(_SUBJECTS) > CACHED_SUBJECTS:
                 _SUBJECTS.popitem(last=False)
@@ -197,7 +203,8 @@ def run_one(spec: TrialSpec, out_dir: str | Path, settings: RunSettings, fingerp
         _check_window(spec, trial)
         record.update(helmet=trial.helmet, percentile=trial.subject.percentile, sex=trial.subject.sex,
                       frames=trial.n_frames)
-        neck, anatomy = subject(trial.subject.percentile, trial.subject.sex, trial.helmet, run["specific_tension"])
+        neck, anatomy = subject(trial.subject.percentile, trial.subject.sex, trial.helmet, run["specific_tension"],
+                                run["flexor_specific_tension"])
         result = run_trial(neck, trial, run["solver"], evaluator=NeckEvaluator(neck, anatomy), exact=settings.exact,
                            undriven=run["undriven"], undriven_value=run["undriven_value"], **settings.solver_options)
         summary = _summary_text(result.summary(window=spec.window))
@@ -335,7 +342,8 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
               scheduler: Any = None, threads_per_worker: int = 1, solver: str = "emg_assisted",
               undriven: str | None = None, undriven_value: float | None = None, exact: bool = False,
               force: bool = False, progress: bool = False, on_start: Callable[[dict[str, int]], None] | None = None,
-              specific_tension: float | None = None, **solver_options) -> BatchResult:
+              specific_tension: float | None = None, flexor_specific_tension: float | None = None,
+              **solver_options) -> BatchResult:
     """Run every trial of a manifest, writing each result as it finishes (module docstring for the layout).
 
     Args:
@@ -350,7 +358,8 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
         solver, undriven, undriven_value, exact, solver_options: run_trial's, for every trial;
             the manifest's solver, undriven and undriven_value columns override them per trial.
         specific_tension: the muscles' σ_max (N/cm²) of every trial's model; the manifest's
-            specific_tension column overrides it per trial (default Table 3.6's 35).
+            specific_tension column overrides it per trial (default Table 3.6's 35);
+            flexor_specific_tension likewise for the flexors alone (default the same).
         force: rerun the trials already done too.
         progress: show a progress bar (tqdm, on stderr).
         on_start: called with the counts {"trials", "skipped", "new", "failed", "changed", "forced"}
@@ -379,7 +388,10 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     # run_trial's own default made explicit: a rerun with or without it has the same fingerprint
     if specific_tension is not None:
         specific_tension = validate_specific_tension(specific_tension)
-    settings = RunSettings(solver, undriven, undriven_value, exact, {"soft": True, **solver_options}, specific_tension)
+    if flexor_specific_tension is not None:
+        flexor_specific_tension = validate_specific_tension(flexor_specific_tension, "flexor_specific_tension")
+    settings = RunSettings(solver, undriven, undriven_value, exact, {"soft": True, **solver_options}, specific_tension,
+                           flexor_specific_tension)
     for spec in manifest:
         if spec.emg is None and spec.c3d is None and SOLVERS[settings.for_trial(spec)["solver"]].needs_emg:
             raise InvalidInputError(location(manifest.path, spec.line, "emg", spec.trial),

@@ -26,7 +26,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import linprog, minimize_scalar
+from scipy.optimize import linprog, minimize, minimize_scalar
 
 from ..exceptions import ConvergenceError, InvalidInputError
 from ..io.trial import Trial
@@ -114,9 +114,11 @@ def _unit_load_problem(evaluator: NeckEvaluator, direction: np.ndarray, point_in
     return problems, per_unit, moment
 
 
-def _largest_load(problems: FrameProblem, per_unit: np.ndarray, floor: float, tension_scale: float = 1.0):
+def _largest_load(problems: FrameProblem, per_unit: np.ndarray, floor: float,
+                  tension_scale: float | np.ndarray = 1.0):
     """The LP of the module docstring (HiGHS's result), the muscles' forces scaled by ``tension_scale``
-    (σ_max over the model's: F_max, hence the active capacity and the passive force, is ∝ σ_max)."""
+    (per element or for all: σ_max over the model's; F_max, hence the active capacity and the passive
+    force, is ∝ σ_max)."""
     A, b0 = problems.A_muscle[0], problems.b_Nm[0]
     capacity = tension_scale * problems.force_active_N[0]
     passive = tension_scale * problems.force_passive_N[0]
@@ -219,19 +221,26 @@ def mvc_force(trial: Trial) -> MvcForce:
     return MvcForce(name, size, peak / size, point, (float(t[start]), float(t[start + width - 1])))
 
 
+#: The calibration's groups: one σ_max for every muscle, or the flexors' own beside the others'.
+CALIBRATION_GROUPS = ("one", "flexors")
+
+
 @dataclasses.dataclass(frozen=True)
 class StrengthCalibration:
     """σ_max fitted so that the model's strength matches a subject's MVC forces (:func:`calibrate_strength`).
 
     Attributes:
-        specific_tension_N_cm2: the fitted σ_max (one value, every muscle).
+        specific_tension_N_cm2: the fitted σ_max of every muscle (with ``groups="flexors"``: every
+            muscle but the flexors).
+        flexor_specific_tension_N_cm2: the flexors' fitted σ_max, or None for ``groups="one"``.
         model_specific_tension_N_cm2: the σ_max of the model it was fitted on.
         forces: the MVC peaks it was fitted to.
         model_load_N: the calibrated model's strength along each MVC force (same order).
-        within_literature: whether σ_max lies within Table 3.6's 25-100 N/cm².
+        within_literature: whether every fitted σ_max lies within Table 3.6's 25-100 N/cm².
     """
 
     specific_tension_N_cm2: float
+    flexor_specific_tension_N_cm2: float | None
     model_specific_tension_N_cm2: float
     forces: tuple[MvcForce, ...]
     model_load_N: tuple[float, ...]
@@ -242,62 +251,90 @@ class StrengthCalibration:
         """Calibrated model strength over MVC force, minus 1, per trial."""
         return np.array(self.model_load_N) / np.array([f.peak_N for f in self.forces]) - 1.0
 
+    def build_options(self) -> dict[str, float | None]:
+        """The NeckModel.build keywords of the calibrated model."""
+        return {"specific_tension_N_cm2": self.specific_tension_N_cm2,
+                "flexor_specific_tension_N_cm2": self.flexor_specific_tension_N_cm2}
+
     def report(self) -> str:
-        """The calibrated value, its bounds check and the per-trial fit, as lines of text."""
+        """The calibrated value(s), the bounds check and the per-trial fit, as lines of text."""
         lo, hi = SPECIFIC_TENSION_RANGE_N_CM2
         check = "within" if self.within_literature else "OUTSIDE"
-        lines = [f"specific tension σ_max = {self.specific_tension_N_cm2:.1f} N/cm² ({check} Table 3.6's "
-                 f"{lo:g}-{hi:g}; the model had {self.model_specific_tension_N_cm2:g})",
+        values = f"σ_max = {self.specific_tension_N_cm2:.1f} N/cm²"
+        if self.flexor_specific_tension_N_cm2 is not None:
+            values = (f"flexors' σ_max = {self.flexor_specific_tension_N_cm2:.1f} N/cm², the other muscles' "
+                      + values)
+        lines = [f"specific tension {values} ({check} Table 3.6's {lo:g}-{hi:g}; the model had "
+                 f"{self.model_specific_tension_N_cm2:g})",
                  f"{'MVC trial':36s} {'MVC N':>8s} {'model N':>8s} {'error':>7s}"]
         for f, load, err in zip(self.forces, self.model_load_N, self.relative_error):
             lines.append(f"{f.trial:36s} {f.peak_N:8.1f} {load:8.1f} {100 * err:+6.1f} %")
         return "\n".join(lines)
 
 
-def calibrate_strength(model: NeckModel, mvc_trials: Sequence[Trial], *, evaluator: NeckEvaluator | None = None,
-                       floor: float = 0.0) -> StrengthCalibration:
-    """The σ_max (one value for every muscle) with which the model's isometric strength, every level
-    balanced, matches the subject's MVC forces: least squares of the relative errors.
+def calibrate_strength(model: NeckModel, mvc_trials: Sequence[Trial], *, groups: str = "one",
+                       evaluator: NeckEvaluator | None = None, floor: float = 0.0) -> StrengthCalibration:
+    """The σ_max with which the model's isometric strength, every level balanced, matches the subject's
+    MVC forces: least squares of the relative errors.
 
-    Each trial's peak force (:func:`mvc_force`: its direction, point and size) is held by the model in
-    the neutral posture; the model's strength along it is the LP of :func:`isometric_strength`, in
-    which the muscles' forces scale with σ_max, so one set of frame problems per trial serves every
-    σ_max tried.  Build the calibrated model with ``NeckModel.build(...,
-    specific_tension_N_cm2=result.specific_tension_N_cm2)``.
+    ``groups``: ``"one"`` fits one σ_max for every muscle; ``"flexors"`` fits the flexors' (the
+    muscles whose actions include flexion, models/anatomy/muscles.yaml) and the other muscles' apart,
+    for subjects whose flexion strength differs from the rest, e.g. through antagonist co-contraction
+    (it needs MVC trials in flexion and in another direction).  Each trial's peak force
+    (:func:`mvc_force`: its direction, point and size) is held by the model in the neutral posture;
+    the model's strength along it is the LP of :func:`isometric_strength`, in which the muscles'
+    forces scale with their σ_max, so one set of frame problems per trial serves every value tried.
+    Build the calibrated model with ``NeckModel.build(..., **result.build_options())``.
 
-    Raises InvalidInputError for a trial without a load cell (naming it) or no trials, and
-    ConvergenceError when no σ_max in (0, 200] N/cm² fits (the MVC forces beyond what the model can
-    hold at 200, or a load the model cannot hold at any).
+    Raises InvalidInputError for a trial without a load cell (naming it), no trials or an unknown
+    group, and ConvergenceError when no σ_max in (0, 200] N/cm² fits (the MVC forces beyond what the
+    model can hold at 200, or a load the model cannot hold at any).
     """
     trials = list(mvc_trials)
+    if groups not in CALIBRATION_GROUPS:
+        raise InvalidInputError("groups", f"unknown groups {groups!r}; one of {', '.join(CALIBRATION_GROUPS)}")
     if not trials:
         raise InvalidInputError("mvc_trials", "no MVC trials to calibrate on")
     if not 0.0 <= floor < 1.0:
         raise InvalidInputError("floor", f"must lie in [0, 1), got {floor!r}")
     forces = tuple(mvc_force(t) for t in trials)
     ev = evaluator or NeckEvaluator(model)
-    sigma0 = model.specific_tension_N_cm2
+    table = ev.anatomy.muscles
+    sigma_now = table.specific_tension_N_cm2[table.element_muscle]      # each element's σ_max in the model
+    flexor = table.flexor[table.element_muscle]
     problems = [_unit_load_problem(ev, f.direction, f.point_in_skull_m)[:2] for f in forces]
+    peaks = np.array([f.peak_N for f in forces])
 
-    def loads(sigma: float) -> np.ndarray:
+    def loads(x: np.ndarray) -> np.ndarray:
+        sigma = np.where(flexor, x[-1], x[0])
         out = []
         for pr, per_unit in problems:
-            res = _largest_load(pr, per_unit, floor, sigma / sigma0)
+            res = _largest_load(pr, per_unit, floor, sigma / sigma_now)
             out.append(float(res.x[-1]) if res.status == 0 else 0.0)   # infeasible: holds nothing
         return np.array(out)
 
-    peaks = np.array([f.peak_N for f in forces])
+    def cost(x: np.ndarray) -> float:
+        return float(np.sum((loads(x) / peaks - 1.0) ** 2))
+
     lo, hi = CALIBRATION_BOUNDS_N_CM2
-    fit = minimize_scalar(lambda sigma: float(np.sum((loads(sigma) / peaks - 1.0) ** 2)), bounds=(lo, hi),
-                          method="bounded", options={"xatol": 1e-3})
-    sigma = float(fit.x)
-    held = loads(sigma)
-    if not fit.success or sigma > hi - 1e-2 or sigma < lo + 1e-2 or not np.all(held > 0):
+    if groups == "one":
+        fit = minimize_scalar(lambda v: cost(np.array([v])), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-3})
+        x = np.array([float(fit.x)])
+    else:
+        start = np.full(2, model.specific_tension_N_cm2)
+        fit = minimize(cost, start, method="Nelder-Mead", bounds=[(lo, hi), (lo, hi)],
+                       options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": 2000})
+        x = np.asarray(fit.x, dtype=float)
+    held = loads(x)
+    if not fit.success or np.any(x > hi - 1e-2) or np.any(x < lo + 1e-2) or not np.all(held > 0):
         raise ConvergenceError(f"specific_tension: no σ_max in ({lo:g}, {hi:g}] N/cm² makes the model as strong as "
                                f"the MVC forces ({', '.join(f'{p:.0f} N' for p in peaks)}); the best, "
-                               f"{sigma:.1f} N/cm², holds {', '.join(f'{h:.0f} N' for h in held)}")
+                               f"{', '.join(f'{v:.1f}' for v in x)} N/cm², holds {', '.join(f'{h:.0f} N' for h in held)}")
     lit_lo, lit_hi = SPECIFIC_TENSION_RANGE_N_CM2
-    return StrengthCalibration(sigma, sigma0, forces, tuple(float(h) for h in held), lit_lo <= sigma <= lit_hi)
+    return StrengthCalibration(float(x[0]), None if groups == "one" else float(x[1]),
+                               float(model.specific_tension_N_cm2), forces, tuple(float(h) for h in held),
+                               bool(np.all((lit_lo <= x) & (x <= lit_hi))))
 
 
 def strength_table(model: NeckModel, *, evaluator: NeckEvaluator | None = None, floor: float = 0.0,

@@ -14,9 +14,13 @@ from ...pipeline import FrameProblem, NeckEvaluator
 class SubjectModels:
     """The NeckModel and NeckEvaluator of one subject (percentile, sex, σ_max) under each helmet, built on first use."""
 
-    def __init__(self, subject: Subject, specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2) -> None:
+    def __init__(self, subject: Subject, specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2,
+                 flexor_specific_tension_N_cm2: float | None = None) -> None:
         self.subject = subject
         self.specific_tension_N_cm2 = validate_specific_tension(specific_tension_N_cm2)
+        self.flexor_specific_tension_N_cm2 = (None if flexor_specific_tension_N_cm2 is None else
+                                              validate_specific_tension(flexor_specific_tension_N_cm2,
+                                                                        "flexor_specific_tension"))
         self._models: dict[str, NeckModel] = {}
         self._evaluators: dict[str, NeckEvaluator] = {}
 
@@ -24,7 +28,8 @@ class SubjectModels:
         """The subject's NeckModel wearing ``helmet`` (built once)."""
         if helmet not in self._models:
             self._models[helmet] = NeckModel.build(self.subject.percentile, self.subject.sex, helmet,
-                                                   specific_tension_N_cm2=self.specific_tension_N_cm2)
+                                                   specific_tension_N_cm2=self.specific_tension_N_cm2,
+                                                   flexor_specific_tension_N_cm2=self.flexor_specific_tension_N_cm2)
         return self._models[helmet]
 
     def evaluator(self, helmet: str = "none") -> NeckEvaluator:

@@ -45,14 +45,16 @@ class SyntheticSubject:
             muscles balance in that direction (with the co-contraction floors).
         emg_map: the channel map (default: the thesis's, models/anatomy/emg_map.yaml).
         specific_tension_N_cm2: the σ_max of the subject's own muscles (default Table 3.6's 35):
-            what :func:`cspine_pin.study.strength.calibrate_strength` should recover from its MVC trials.
+            what :func:`cspine_pin.study.strength.calibrate_strength` should recover from its MVC trials;
+        flexor_specific_tension_N_cm2: its flexors' own (default the same).
     """
 
     def __init__(self, percentile: float = 50.0, sex: str = "male", seed: int = 0, *, name: str | None = None,
                  marker_noise_m: float = 0.5e-3, baseline_noise_mV: float = 0.001, crosstalk: float = 0.0,
                  load_cell_noise_N: float = 0.3, co_contraction: CoContraction = CoContraction(),
                  solve_every: int = 5, mvc_fraction: float = 0.9, emg_map: EmgMap | None = None,
-                 specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2) -> None:
+                 specific_tension_N_cm2: float = DEFAULT_SPECIFIC_TENSION_N_CM2,
+                 flexor_specific_tension_N_cm2: float | None = None) -> None:
         self.subject = Subject(percentile, sex)
         if int(seed) != seed or seed < 0:
             raise InvalidInputError("seed", f"must be a whole number >= 0, got {seed!r}")
@@ -80,7 +82,7 @@ class SyntheticSubject:
         #: Heading of the thorax in the lab (rad): the subject does not face along the lab's x.
         self.heading_rad = float(rng.uniform(-np.pi, np.pi))
         self.markers = MarkerSynthesis(self.heading_rad, float(marker_noise_m))
-        self.models = SubjectModels(self.subject, specific_tension_N_cm2)
+        self.models = SubjectModels(self.subject, specific_tension_N_cm2, flexor_specific_tension_N_cm2)
         self.truth = KnownSolution(self.models, self.emg_map, co_contraction, int(solve_every))
         self.mvc_loads = MvcLoads(self.models, self.truth, self.markers.thorax(2), float(mvc_fraction),
                                   float(load_cell_noise_N))
