@@ -124,3 +124,25 @@ def test_info_passive(capsys):
     assert main(["info", "--passive"]) == 0
     out = capsys.readouterr().out
     assert f"{passive['within_2sd']} of {passive['targets_with_sd']} targets" in out and "Panjabi et al. 1988" in out
+
+
+def test_the_muscles_rest_at_their_neutral_length_and_their_passive_pull_in_flexion(neck_evaluator):
+    """Table 3.6's ℓ_rest is taken "from muscle origin/insertion points": the neutral path length, so
+    no muscle pulls passively in the neutral posture.  In 45° of head flexion the stretched extensors
+    supply most of the extension moment C0-C1 needs (README, The passive neck); at 60° they supply more
+    than it needs, which the flexors must then balance (issue 16, item 3, open)."""
+    from cspine_pin.model.kinematics import posture_from_angles
+    ev = neck_evaluator
+    neck = ev.neck
+    share = {}
+    for flexion in (0.0, 45.0, 60.0):
+        q = posture_from_angles(neck, np.array([[flexion, 0.0, 0.0]]))
+        zero = np.zeros_like(q)
+        loads = ev.dynamics.compute(q, zero, zero)
+        pr = ev.frames(q, zero, loads.tau, np.zeros((1, ev.n_muscle)))
+        need = pr.b_Nm[0].reshape(8, 3)[0, 0]                       # C0-C1 flexion row: what the muscles supply
+        passive = (pr.A_muscle[0] @ pr.force_passive_N[0]).reshape(8, 3)[0, 0]
+        if flexion == 0.0:
+            assert np.all(np.abs(pr.force_passive_N[0]) < 1e-9) and need < 0     # the head hangs forward: extension
+        share[flexion] = passive / need
+    assert 0.8 < share[45.0] < 1.0 and share[60.0] > 1.0, share
