@@ -20,6 +20,7 @@ from ..exceptions import InvalidInputError, ModelBuildError
 from ..names import DOFS, HELMETS, LEVELS, ROTATIONS, SEGMENTS
 from ..resources import anatomy, meshes_dir, xacro_path
 from .kinematics import posture_from_angles
+from .opensim_model import write_osim
 from .scaling import format_factors, segment_scale_factors, validate_percentile, validate_sex
 
 #: Superior link of each level.
@@ -196,6 +197,16 @@ class NeckModel:
         """
         angles = np.array([[flexion, lateral_bending, axial_rotation]], dtype=float)
         return posture_from_angles(self, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)[0]
+
+    def to_osim(self, path, forces: Sequence = (), *, gravity_m_s2: Sequence[float] = (0.0, 0.0, -9.81)):
+        """Write this neck as an OpenSim 4 model (``.osim``, meshes in ``Geometry/`` beside it).
+
+        The multibody system only (bodies, joints, coordinates, meshes, helmet:
+        :mod:`cspine_pin.model.opensim_model`); ``forces`` are OpenSim force elements for its ForceSet.
+        The muscles, ligaments and discs live a layer above: ``Anatomy(neck).to_osim(path)`` writes
+        the whole model.  Returns the path written.
+        """
+        return write_osim(self, path, forces, gravity_m_s2=gravity_m_s2)
 
     def __repr__(self) -> str:
         return (f"NeckModel({self.percentile:g}th-percentile {self.sex}, helmet={self.helmet!r}, "
