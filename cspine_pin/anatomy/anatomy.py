@@ -24,6 +24,7 @@ from .paths import PathPoint, PathSet
 from ..model.range_of_motion import LEVELS
 from ..resources import FrozenDict, anatomy as load_yaml
 from ..model.scaling import SEGMENTS
+from .opensim_forces import osim_forces
 from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length, max_isometric_force_N
 
 #: Pinocchio body joint of each segment in the fixed-base model (T1 is the root body).
@@ -287,6 +288,12 @@ class Anatomy:
         q = self.neck.neutral() if q is None else q
         jac = self.paths.evaluate(self.paths.create_data(), q).jacobian[self.muscle_slice()]
         return -jac[:, self.neck.rotational_index] * 1e3
+
+    def to_osim(self, path, **kwargs):
+        """Write the subject's whole neck as an OpenSim 4 model: the NeckModel's bodies and joints
+        (:meth:`NeckModel.to_osim`, ``kwargs`` go there) and every muscle element, ligament element
+        and disc as OpenSim forces (:mod:`cspine_pin.anatomy.opensim_forces`).  Returns the path written."""
+        return self.neck.to_osim(path, osim_forces(self), **kwargs)
 
     def __repr__(self) -> str:
         return (f"Anatomy({len(self.muscles.names)} muscles / {self.muscles.n_elements} elements, "
