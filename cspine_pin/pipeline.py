@@ -38,7 +38,7 @@ from .exceptions import InvalidInputError
 from .files import write_atomically
 from .io.plausibility import bridge, check_kinematics, hold
 from .model.dynamics import InverseDynamics
-from .model.kinematics import posture_from_angles, rates
+from .model.kinematics import posture_from_angles, posture_from_joint_angles, rates
 from .model.neck import NeckModel
 from .names import COMPONENTS, ROTATIONS
 from .solve.optimization import SOLVERS, Solver
@@ -361,6 +361,10 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
     anat = ev.anatomy
     n = trial.n_frames
     angles, thorax = trial.angles_deg, trial.thorax_rotation
+    joint_angles = getattr(trial, "joint_angles_deg", None)
+    if joint_angles is not None and exact:
+        raise InvalidInputError("exact", "applies to head-thorax angles; this trial gives every level's own angles "
+                                         "(the posture itself, nothing to refine)")
     implausible = np.zeros(n, dtype=bool)
     if plausibility:
         check = check_kinematics(trial.angles_deg, trial.rate_hz, trial.markers_m, trial.unmeasured)
@@ -368,8 +372,12 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
         if check.any:
             # bridged before the low-pass, so the fault does not leak into its neighbours
             angles = bridge(angles, implausible)
+            joint_angles = None if joint_angles is None else bridge(joint_angles, implausible)
             thorax = None if thorax is None else hold(thorax, implausible)
-    q_raw = posture_from_angles(model, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
+    if joint_angles is not None:
+        q_raw = posture_from_joint_angles(model, joint_angles, rom_tolerance_deg=rom_tolerance_deg)
+    else:
+        q_raw = posture_from_angles(model, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
     q, v, a = rates(q_raw, trial.rate_hz, cutoff_hz)
     loads = ev.dynamics.compute(q, v, a, trunk_rotation=thorax,
                                 external_force_N=trial.external_force_N, external_moment_Nm=trial.external_moment_Nm,

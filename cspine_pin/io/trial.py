@@ -28,7 +28,8 @@ from ..emg.activation import ActivationModel
 from ..model.dynamics import FRAMES
 from ..emg import ChannelActivation, EmgMap, EmgRecording, MuscleActivation, map_to_muscles, process_emg
 from ..exceptions import InvalidInputError
-from ..model.kinematics import head_thorax_angles, rotation_from_angles
+from ..model.kinematics import (angles_from_rotation, head_thorax_angles, rotation_from_angles,
+                                skull_rotation_from_joint_angles, validate_joint_angles)
 from ..signals import validate_rate
 from ..model.neck import validate_helmet
 from ..model.range_of_motion import ROTATIONS
@@ -270,7 +271,12 @@ class Trial:
         head_rotation, thorax_rotation: (N, 3, 3) orientations in the lab, when known.
         markers_m: the marker trajectories (N, 3) in m by role (§4.2.1's or another marker set's,
             :mod:`cspine_pin.io.marker_sets`), when known; NaN only in ``unmeasured`` frames.
-        kinematics_from: ``"angles"``, ``"rotations"`` or ``"markers"``.
+        kinematics_from: ``"angles"``, ``"rotations"``, ``"markers"`` or ``"joint_angles"``.
+        joint_angles_deg: (N, 8, 3) the levels' own angles in degrees (levels top to bottom,
+            columns :data:`ANGLE_NAMES`), when the trial gives them (an OpenSim motion of the exported
+            model's coordinates, :mod:`cspine_pin.io.opensim_files`): the posture itself, which
+            ``run_trial`` takes instead of splitting ``angles_deg`` by Table 3.2; ``angles_deg`` is
+            then the decomposition of the skull orientation they compose.
         unmeasured: (N,) bool, True in the frames without kinematics (a marker gap longer than
             the largest filled, :mod:`cspine_pin.io.gaps`), or None.  Their angles and
             orientations are bridged across the gap (angles linearly, the thorax held) so that
@@ -308,6 +314,7 @@ class Trial:
     unmeasured: np.ndarray | None = None
     marker_gaps: tuple[Any, ...] = ()
     marker_set: str = ""
+    joint_angles_deg: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         a = np.asarray(self.angles_deg, dtype=float)
@@ -347,8 +354,14 @@ class Trial:
                     raise InvalidInputError(role, f"{len(p)} marker frames for {n} kinematic frames")
                 markers[role] = _readonly(p)
             set_("markers_m", markers)
-        if self.kinematics_from not in ("angles", "rotations", "markers"):
-            raise InvalidInputError("kinematics_from", f"must be angles, rotations or markers, got {self.kinematics_from!r}")
+        if self.kinematics_from not in ("angles", "rotations", "markers", "joint_angles"):
+            raise InvalidInputError("kinematics_from", "must be angles, rotations, markers or joint_angles, "
+                                                       f"got {self.kinematics_from!r}")
+        if self.joint_angles_deg is not None:
+            joint = validate_joint_angles(self.joint_angles_deg, "joint_angles")
+            if len(joint) != n:
+                raise InvalidInputError("joint_angles", f"{len(joint)} frames for {n} kinematic frames")
+            set_("joint_angles_deg", _readonly(joint))
         validate_helmet(self.helmet)
         if not isinstance(self.subject, Subject):
             raise InvalidInputError("subject", f"must be a Subject, got {self.subject!r}")
@@ -443,6 +456,18 @@ class Trial:
         angles = np.degrees(head_thorax_angles(rh, rt))
         t, rate = time_base(n, rate_hz, time_s, start_s, "angles_rate")
         return cls(t, rate, angles, rh, rt, pts, kinematics_from="markers", **kwargs)
+
+    @classmethod
+    def from_joint_angles(cls, joint_angles_deg: np.ndarray, rate_hz: float | None = None, *,
+                          time_s: np.ndarray | None = None, start_s: float = 0.0, **kwargs: Any) -> "Trial":
+        """From the levels' own angles (N, 8, 3) in degrees, levels top to bottom (C0-C1 first),
+        columns :data:`ANGLE_NAMES`: the posture of every level, as an OpenSim motion of the exported
+        model's coordinates gives it.  ``angles_deg`` becomes the head-thorax angles of the skull
+        orientation they compose (:func:`cspine_pin.model.kinematics.skull_rotation_from_joint_angles`)."""
+        joint = validate_joint_angles(joint_angles_deg, "joint_angles")
+        angles = np.degrees(angles_from_rotation(skull_rotation_from_joint_angles(np.radians(joint))))
+        t, rate = time_base(len(joint), rate_hz, time_s, start_s, "angles_rate")
+        return cls(t, rate, angles, kinematics_from="joint_angles", joint_angles_deg=joint, **kwargs)
 
     def replace(self, **changes: Any) -> "Trial":
         """A copy with some fields changed (validated again), e.g. ``trial.replace(emg=rec, mve=mves)``."""

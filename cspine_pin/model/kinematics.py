@@ -26,6 +26,7 @@ from scipy.interpolate import make_interp_spline
 from scipy.spatial.transform import Rotation
 
 from ..exceptions import ConvergenceError, InvalidInputError, OutOfRangeOfMotionError
+from ..resources import anatomy
 from ..signals import lowpass, validate_rate
 from .range_of_motion import LEVELS, ROTATIONS
 
@@ -185,6 +186,52 @@ def posture_from_angles(model: NeckModel, angles_deg: np.ndarray, exact: bool = 
         ik = SkullOrientationIK(model)
         targets = rotation_from_angles(rad)
         q = np.stack([ik.solve(t, qi) for t, qi in zip(targets, q)])
+    check_range_of_motion(model, q, rom_tolerance_deg)
+    return q
+
+
+def validate_joint_angles(joint_angles_deg: np.ndarray, field: str = "joint_angles") -> np.ndarray:
+    """(N, 8, 3) finite level angles in degrees (levels top to bottom, columns flexion, lateral
+    bending, axial rotation), or InvalidInputError naming ``field`` and the frame."""
+    a = np.asarray(joint_angles_deg, dtype=float)
+    if a.ndim != 3 or a.shape[1:] != (len(LEVELS), len(ROTATIONS)):
+        raise InvalidInputError(field, f"need (N, {len(LEVELS)}, {len(ROTATIONS)}) level angles, got {a.shape}")
+    bad = ~np.all(np.isfinite(a), axis=(1, 2))
+    if bad.any():
+        raise InvalidInputError(field, f"non-finite angle in frame {int(np.argmax(bad))}")
+    return a
+
+
+def level_pitches_rad() -> np.ndarray:
+    """(8,) the endplate pitch of each level's joint frame in its inferior segment (segments.yaml,
+    levels top to bottom; not scaled), the URDF's ``rpy="0 pitch 0"``."""
+    by_level = {d["level"]: d["pitch_in_parent_deg"] for d in anatomy("segments.yaml")["segments"].values()
+                if "level" in d}
+    return np.radians([by_level[lvl] for lvl in LEVELS])
+
+
+def skull_rotation_from_joint_angles(joint_angles_rad: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) skull orientation in the T1 (thorax) frame composed from the level angles (N, 8, 3) in rad.
+
+    From T1 up, each level turns by its endplate pitch, then R_y(flexion) R_x(−lateral bending)
+    R_z(axial rotation) (the URDF's chain); the pitches sum to zero, so q = 0 is the identity.
+    What Pinocchio's forward kinematics gives (tests/test_osim.py checks it), without a model.
+    """
+    a = np.asarray(joint_angles_rad, dtype=float)
+    pitch = rot_y(level_pitches_rad())
+    out = np.broadcast_to(np.eye(3), (len(a), 3, 3)).copy()
+    for lvl in reversed(range(len(LEVELS))):
+        out = out @ pitch[lvl] @ rotation_from_angles(a[:, lvl])
+    return out
+
+
+def posture_from_joint_angles(model: NeckModel, joint_angles_deg: np.ndarray, rom_tolerance_deg: float = 2.0
+                              ) -> np.ndarray:
+    """q (N, 48) from the levels' own angles (N, 8, 3) in degrees (an OpenSim motion of the exported
+    model's coordinates), translations zero, checked against the range of motion."""
+    a = validate_joint_angles(joint_angles_deg)
+    q = np.zeros((len(a), model.model.nq))
+    q[:, model.rotational_index] = np.radians(a)
     check_range_of_motion(model, q, rom_tolerance_deg)
     return q
 
