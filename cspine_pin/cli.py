@@ -19,6 +19,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .anatomy import Anatomy, capacity_Nm, muscle_summary
+from .anatomy.tissues import HillParameters
 from .emg import EMG_GAP_POLICIES, UNDRIVEN_RULES, validate_undriven
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError, UsageError
 from .files import check_output, remove_stale_temporaries, write_atomically
@@ -114,7 +115,7 @@ def read_run_trial(args: argparse.Namespace):
                    emg_channels=args.emg_channels, emg_units=args.emg_units, exclude_channels=args.exclude_channel,
                    helmet=args.helmet, percentile=args.percentile, sex=args.sex, markers=args.markers,
                    max_gap_s=args.max_gap, emg_required=SOLVERS[args.solver].needs_emg and args.c3d is None,
-                   emg_gaps=args.emg_gaps)
+                   emg_gaps=args.emg_gaps, motion=args.motion, motion_columns=args.motion_columns)
     try:
         trial = read_trial_files(**options)
     except InvalidInputError as exc:
@@ -232,10 +233,69 @@ def _run(args: argparse.Namespace) -> int:
     write_atomic(out / "summary.csv", text)
     _print_summary(result, trial, model, validate_max_gap(args.max_gap))
     print(f"wrote {out / 'result.nc'} and {out / 'summary.csv'}")
+    if args.sto:
+        _write_sto(result, out)
     if result.dataset["solved"].all():
         return 0
     print(f"cspine run: {_unsolved_message(result)}", file=sys.stderr)
     return 1
+
+
+# --- OpenSim: cspine export-osim, cspine run --motion / --sto (issue 19) ---------------------------
+#: Table 3.6's range of the maximal isometric stress σ_max (N/cm²).
+SPECIFIC_TENSION_RANGE_N_CM2 = (25.0, 100.0)
+
+
+def _export_osim(args: argparse.Namespace) -> int:
+    out = check_output(args.out, "--out", "file")
+    lo, hi = SPECIFIC_TENSION_RANGE_N_CM2
+    sigma = args.specific_tension
+    if not (np.isfinite(sigma) and lo <= sigma <= hi):
+        raise InvalidInputError("--specific-tension", f"{sigma:g} N/cm² is outside Table 3.6's {lo:g}-{hi:g} N/cm²")
+    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
+    anatomy = Anatomy(neck, HillParameters(sigma_max_N_cm2=sigma))
+    anatomy.to_osim(out)
+    print(f"{neck!r}\n{anatomy!r}, σ_max {sigma:g} N/cm²\nwrote {out} and its meshes in {out.parent / 'Geometry'}")
+    return 0
+
+
+def _export_osim_parser(sub) -> None:
+    p = sub.add_parser("export-osim", help="write a subject's neck as an OpenSim model (.osim)",
+                       description="Write the subject's neck as an OpenSim 4 model: the bodies (masses, centres of "
+                                   "mass, inertias), one CustomJoint per level with the model's three rotations "
+                                   "(translations as locked coordinates), the bone meshes (copied to Geometry/ "
+                                   "beside FILE), every muscle element as a RigidTendonMuscle, every ligament "
+                                   "element as a Ligament and the discs as coordinate forces, each law exactly "
+                                   "(README, From and to OpenSim).",
+                       epilog="Exit status: 0 written; 2 bad option, nothing written.")
+    _subject_options(p)
+    p.add_argument("--specific-tension", metavar="N_CM2", type=float, default=HillParameters().sigma_max_N_cm2,
+                   help="maximal isometric stress σ_max of the muscles, N/cm² (default 35, Table 3.6's range "
+                        "25-100): F_max = σ_max · PCSA")
+    p.add_argument("--out", metavar="FILE", required=True, help=".osim file to write")
+    p.set_defaults(func=_export_osim)
+
+
+def _motion_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("trial (OpenSim motion)")
+    g.add_argument("--motion", metavar="FILE", help="an OpenSim .mot/.sto file instead of --angles (with --emg): "
+                                                    "the exported model's coordinates (C5_C6_flexion, ...) as every "
+                                                    "level's angles, or head-thorax angles by --motion-columns; "
+                                                    "its header must say inDegrees=yes or no")
+    g.add_argument("--motion-columns", metavar="ROLE=COLUMN,...",
+                   help="which column is which coordinate: flexion=..., lateral_bending=..., axial_rotation=... "
+                        "(head-thorax angles of another model; -COLUMN turns its sign) or the exported model's "
+                        "coordinates; default: the exported model's 24 rotations, else columns named flexion, "
+                        "lateral_bending, axial_rotation")
+    p.add_argument("--sto", action="store_true", help="also write DIR/joint_loads.sto and DIR/muscle_forces.sto "
+                                                      "(OpenSim storage files of the loads and muscle forces)")
+
+
+def _write_sto(result, out: Path) -> None:
+    for name in ("joint_loads.sto", "muscle_forces.sto"):
+        remove_stale_temporaries(out / name)
+    written = result.to_sto(out)
+    print(f"wrote {' and '.join(str(p) for p in written)}")
 
 
 # --- cspine bench ----------------------------------------------------------------------------------
@@ -328,6 +388,7 @@ def _run_parser(sub) -> None:
     g.add_argument("--emg-gaps", choices=EMG_GAP_POLICIES, default="refuse",
                    help="NaN samples (dropouts) in the trial's EMG: refuse (default) or mask: the channel's muscles "
                         "follow the undriven rule within 1/f_c of the gap, the frames flagged emg_masked")
+    _motion_options(p)
     g = p.add_argument_group("subject")
     g.add_argument("--helmet", choices=HELMETS, help="Table 5.1's conditions (default none, C3D: the file's)")
     g.add_argument("--percentile", type=float, help="stature percentile in (0, 100) (default 50)")
@@ -465,6 +526,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add isometric strength: the largest pad force (N) or moment (N·m) held in each exertion")
     p.set_defaults(func=_info)
     _demo_parser(sub)
+    _export_osim_parser(sub)
     _run_parser(sub)
     _batch_parser(sub)
     p = sub.add_parser("bench", help="time the per-frame pipeline against the thesis's method",

@@ -22,6 +22,7 @@ vertebra exerts on the superior one.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -36,6 +37,7 @@ from .anatomy.tissues import muscle_force_N
 from .emg import EmgMap
 from .exceptions import InvalidInputError
 from .files import write_atomically
+from .io.opensim_files import write_storage
 from .io.plausibility import bridge, check_kinematics, hold
 from .model.dynamics import InverseDynamics
 from .model.kinematics import posture_from_angles, posture_from_joint_angles, rates
@@ -283,6 +285,31 @@ class TrialResult:
         frames where float64 uncompressed took 10 MB (README, "Output size")."""
         encoding = self.netcdf_encoding()
         write_atomically(path, lambda tmp: self.dataset.to_netcdf(tmp, engine="netcdf4", encoding=encoding))
+
+    #: The OpenSim storage files :meth:`to_sto` writes.
+    STO_FILES = ("joint_loads.sto", "muscle_forces.sto")
+
+    def to_sto(self, directory: str | Path) -> list[Path]:
+        """The joint loads and muscle forces as OpenSim storage files in ``directory`` (beside result.nc).
+
+        ``joint_loads.sto``: the bone-on-bone load of every level, N, columns ``<level>_<component>_N``
+        (``C5-C6_compression_N``, ``C5-C6_ap_shear_N``, ``C5-C6_ml_shear_N``; DESIGN.md's signs);
+        ``muscle_forces.sto``: every muscle element's force from the solver (``gained_force_N``), N,
+        columns named as the exported model's muscles (``Anatomy.to_osim``).  NaN where the
+        frame has no loads.  Each written atomically; returns the paths.
+        """
+        ds = self.dataset
+        out = Path(directory)
+        time = ds["time"].values
+        loads = ds["joint_load_N"]
+        columns = {f"{lvl}_{c}_N": loads.sel(level=lvl, component=c).values
+                   for lvl in ds["level"].values for c in ds["component"].values}
+        write_storage(out / self.STO_FILES[0], time, columns, name="joint_loads")
+        forces = ds["gained_force_N"]
+        write_storage(out / self.STO_FILES[1], time,
+                      {str(m): forces.sel(muscle_element=m).values for m in ds["muscle_element"].values},
+                      name="muscle_forces")
+        return [out / name for name in self.STO_FILES]
 
     def __repr__(self) -> str:
         ds = self.dataset
