@@ -12,7 +12,11 @@ Every law maps exactly, as an OpenSim ``ExpressionBasedFunction`` (Lepton) of th
   our shortening velocity with its sign turned.  The curves are eq 3.15 (active), eq 3.14 in its
   Thelen form (passive) and eq 3.16-3.17 (force-velocity) with the element's HillParameters.
   OpenSim's force is F_max (a f_l f_v + f_PE), ours too: activation is the muscle's control (no
-  activation dynamics in either), pennation 0.
+  activation dynamics in either), pennation 0.  The one difference: OpenSim's RigidTendonMuscle
+  clamps f_PE to [0, 10] (RigidTendonMuscle::calcMuscleLengthInfo), which our law reaches at
+  l̃ = 1 + l_max ln(1 + 10 (e^{k_PE} − 1))/k_PE = 2.05 rest lengths (:data:`PASSIVE_CLAMP`);
+  beyond it OpenSim's passive force stays at 10 F_max where ours grows on.  Random postures at
+  the joint limits stretch 0-3 of the 220 elements that far (tests/test_osim.py); held postures none.
 * **Ligament elements → ``Ligament``** with ``pcsa_force`` 1 N and the force-length curve eq 3.11-3.12
   (erf) in newtons of λ = ℓ/``resting_length``.  OpenSim's Ligament gives no force at or below
   its resting length; eq 3.11 never quite reaches 0 below slack, so ``resting_length`` is put
@@ -39,6 +43,8 @@ from .tissues import SQRT_2PI, HillParameters, ligament_curve_N
 if TYPE_CHECKING:                   # the anatomy is only an argument here; anatomy imports this module
     from .anatomy import Anatomy
 
+#: OpenSim's RigidTendonMuscle clamps the passive force-length multiplier to this (of F_max).
+PASSIVE_CLAMP = 10.0
 #: Where the resting length of an exported ligament sits below its slack length, in σ of eq 3.11.
 LIGAMENT_CUTOFF_SIGMAS = 10.0
 #: The shortest resting length of an exported ligament, as a fraction of its slack length.
@@ -181,5 +187,5 @@ def osim_forces(anatomy: "Anatomy") -> list[ET.Element]:
     return muscle_elements(anatomy) + ligament_elements(anatomy) + disc_elements(anatomy)
 
 
-__all__ = ["disc_elements", "hill_expressions", "ligament_cutoff_force_N", "ligament_elements",
+__all__ = ["PASSIVE_CLAMP", "disc_elements", "hill_expressions", "ligament_cutoff_force_N", "ligament_elements",
            "ligament_resting_length_m", "muscle_elements", "osim_forces"]
