@@ -15,7 +15,8 @@ from cspine_pin.anatomy.opensim_forces import (PASSIVE_CLAMP, ligament_cutoff_fo
 from cspine_pin.anatomy.tissues import HillParameters, muscle_force_N
 from cspine_pin.cli import main
 from cspine_pin.exceptions import InvalidInputError
-from cspine_pin.io.opensim_files import (ROTATION_COORDINATES, read_motion, read_storage, write_storage)
+from cspine_pin.io.manifest import load_trial, read_manifest, write_manifest
+from cspine_pin.io.opensim_files import ROTATION_COORDINATES, read_motion, read_storage, write_storage
 from cspine_pin.io.trial_files import read_trial_files
 from cspine_pin.model.dynamics import inverse_dynamics
 from cspine_pin.model.kinematics import angles_from_rotation, posture_from_angles, rates, skull_rotations
@@ -375,7 +376,7 @@ def test_bad_motion_files_are_one_line_errors_naming_the_field(exported, neck, p
         assert not (out / "result.nc").exists()
 
 
-def test_a_motion_on_the_command_line_and_in_a_manifest_with_its_loads_as_sto(neck, tmp_path, capsys):
+def test_a_motion_on_the_command_line_with_its_loads_as_sto(neck, tmp_path, capsys):
     n = 30
     angles = np.zeros((n, 8, 3))
     angles[:, :, 0] = np.linspace(0.0, 1.0, n)[:, None] * np.degrees(neck.rotation_limits_rad[:, 0]) * 0.3
@@ -405,3 +406,30 @@ def test_a_motion_on_the_command_line_and_in_a_manifest_with_its_loads_as_sto(ne
     column = osim.TimeSeriesTable(str(tmp_path / "joint_loads.sto")).getDependentColumn("C5-C6_compression_N")
     assert np.allclose([column[i] for i in range(n)], result.dataset["joint_load_N"].sel(
         level="C5-C6", component="compression").values, rtol=0, atol=0, equal_nan=True)
+
+
+def test_a_manifest_runs_a_motion_with_its_coordinate_map(tmp_path):
+    t = np.arange(40) / 50.0
+    write_storage(tmp_path / "other.mot", t, {"neck_flexion": 20 * np.sin(t), "neck_bending": 4 * t,
+                                               "neck_rotation": -5 * t}, in_degrees=True)
+    (tmp_path / "manifest.csv").write_text(
+        "trial,motion,motion_columns,solver,posture\n"
+        "m1,other.mot,flexion=neck_flexion;lateral_bending=-neck_bending;axial_rotation=neck_rotation,"
+        "static_optimization,nod\n")
+    manifest = read_manifest(tmp_path / "manifest.csv")
+    spec = manifest.trials[0]
+    assert spec.motion == (tmp_path / "other.mot").resolve() and spec.motion in spec.files
+    write_manifest(tmp_path / "again.csv", manifest.trials)
+    assert read_manifest(tmp_path / "again.csv").trials == manifest.trials
+    trial = load_trial(spec, emg_required=False)
+    assert trial.name == "m1" and np.allclose(trial.angles_deg[:, 1], -4 * t, rtol=1e-15)
+    assert main(["batch", str(tmp_path / "manifest.csv"), "--out", str(tmp_path / "out"), "--workers", "0"]) in (0, 1)
+    assert (tmp_path / "out" / "trials" / "m1" / "result.nc").is_file()
+    for row, column in (("m2,other.mot,flexion=x;axial_rotation=y,,\n", "motion_columns"),
+                        ("m2,,flexion=neck_flexion,,\n", "motion_columns")):
+        (tmp_path / "bad.csv").write_text("trial,motion,motion_columns,angles,posture\n" + row)
+        with pytest.raises(InvalidInputError, match=f"bad.csv line 2 \\(trial m2\\), column {column}"):
+            read_manifest(tmp_path / "bad.csv")
+    (tmp_path / "bad.csv").write_text("trial,motion,angles\nm3,other.mot,other.mot\n")
+    with pytest.raises(InvalidInputError, match="column angles: does not apply with a motion file"):
+        read_manifest(tmp_path / "bad.csv")

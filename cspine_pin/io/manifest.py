@@ -37,15 +37,18 @@ from ..model.scaling import validate_percentile, validate_sex
 from .gaps import validate_max_gap
 from .load_cell import read_load_cell
 from .marker_sets import is_marker_set_file, parse_markers
+from .opensim_files import parse_coordinate_map
 from .trial_files import EMG_UNIT_OPTIONS, read_trial_files
 from .trial import Trial
 
-FILE_COLUMNS: tuple[str, ...] = ("c3d", "neutral", "angles", "emg", "mve")
+FILE_COLUMNS: tuple[str, ...] = ("c3d", "neutral", "angles", "emg", "mve",
+                                 "motion")              # issue 19: an OpenSim .mot/.sto in place of angles
 #: The load on the head of an MVC trial: its load-cell file, the frame of the force, its point (skull frame, m).
 LOAD_POINT_COLUMNS: tuple[str, ...] = ("load_point_x_m", "load_point_y_m", "load_point_z_m")
 LOAD_CELL_COLUMNS: tuple[str, ...] = ("force", "force_frame", *LOAD_POINT_COLUMNS)
 READER_COLUMNS: tuple[str, ...] = ("angles_rate", "angles_columns", "emg_rate", "emg_channels", "emg_units",
-                                   "exclude_channels", "markers", "max_gap_s")
+                                   "exclude_channels", "markers", "max_gap_s",
+                                   "motion_columns")    # issue 19: the motion file's coordinate map
 RUN_COLUMNS: tuple[str, ...] = ("solver", "undriven", "undriven_value", "hold_start_s", "hold_end_s")
 SUBJECT_COLUMNS: tuple[str, ...] = ("helmet", "percentile", "sex")
 #: Columns that describe a trial's condition and are carried into summary.csv, as are unknown ones.
@@ -94,11 +97,15 @@ class TrialSpec:
     hold_start_s: float | None = None
     hold_end_s: float | None = None
     conditions: Mapping[str, str] = dataclasses.field(default_factory=dict, hash=False)
+    # issue 19: an OpenSim motion file and its coordinate map (ROLE=COLUMN items)
+    motion: Path | None = None
+    motion_columns: tuple[str, ...] | None = None
 
     @property
     def files(self) -> tuple[Path, ...]:
         """Every input file of the trial."""
-        given = tuple(p for p in (self.c3d, self.neutral, self.angles, self.emg) if p is not None) + self.mve
+        given = tuple(p for p in (self.c3d, self.neutral, self.angles, self.motion, self.emg) if p is not None)
+        given += self.mve
         given += tuple(dict.fromkeys(Path(m) for m in self.markers or () if is_marker_set_file(m)))
         return given + ((self.force,) if self.force is not None and self.force not in given else ())
 
@@ -110,7 +117,8 @@ class TrialSpec:
         return self.hold_start_s, self.hold_end_s
 
     def __repr__(self) -> str:
-        source = f"c3d={self.c3d.name}" if self.c3d else f"angles={self.angles.name}"
+        source = (f"c3d={self.c3d.name}" if self.c3d else f"motion={self.motion.name}" if self.motion
+                  else f"angles={self.angles.name}")
         load = f", load cell {self.force.name}" if self.force else ""
         line = "" if self.line is None else f", line {self.line}"
         return f"TrialSpec({self.trial!r}{line}, {source}{load})"
@@ -203,9 +211,10 @@ def _files(r: _Row) -> dict[str, Any]:
             paths = [r.path(column, t) for t in (_list(given[column], r.field(column)) if column == "mve"
                                                  else (given[column],))]
             fields[column] = tuple(paths) if column == "mve" else paths[0]
+    _motion_files(r)
     if "c3d" in given and "angles" in given:
         raise r.fail("angles", "give either c3d or angles (with emg), not both")
-    if "c3d" not in given and "angles" not in given:
+    if "c3d" not in given and "angles" not in given and "motion" not in given:
         raise r.fail("c3d" if "c3d" in r.row else "angles", "empty: give the trial's c3d or its angles file (with emg)")
     if "c3d" in given:
         for column in ("emg", "angles_rate", "angles_columns", "emg_rate"):
@@ -220,6 +229,18 @@ def _files(r: _Row) -> dict[str, Any]:
                 if column in given:
                     raise r.fail(column, "an EMG option without an emg file")
     return fields
+
+
+def _motion_files(r: _Row) -> None:
+    """Issue 19: an OpenSim motion file stands in for the angles file, never beside c3d or angles."""
+    given = r.given
+    if "motion_columns" in given and "motion" not in given:
+        raise r.fail("motion_columns", "applies to a motion file (the motion column)")
+    if "motion" in given:
+        for column in ("c3d", "angles", "neutral", "markers", "max_gap_s", "angles_rate", "angles_columns"):
+            if column in given:
+                raise r.fail(column, "does not apply with a motion file (an OpenSim .mot/.sto holds the kinematics "
+                                     "and their times)")
 
 
 def _load_cell(r: _Row) -> dict[str, Any]:
@@ -253,6 +274,10 @@ def _options(r: _Row, solvers: Collection[str] | None) -> dict[str, Any]:
                       for m in _list(given["markers"], r.field("markers")))
         r.checked("markers", functools.partial(parse_markers, items))
         fields["markers"] = items
+    if "motion_columns" in given:
+        items = _list(given["motion_columns"], r.field("motion_columns"))
+        r.checked("motion_columns", functools.partial(parse_coordinate_map, items))
+        fields["motion_columns"] = items
     if "max_gap_s" in given:
         fields["max_gap_s"] = r.checked("max_gap_s", functools.partial(validate_max_gap, r.number("max_gap_s")))
     if "emg_units" in given:
@@ -343,8 +368,8 @@ def _check_header(path: Path, header: list[str], line: int, load_cell: bool) -> 
             raise fail(name, "the column appears twice")
     if "trial" not in header:
         raise fail("trial", "missing: the manifest needs a trial column")
-    if "c3d" not in header and "angles" not in header:
-        raise fail("c3d", "missing: the manifest needs a c3d or an angles column")
+    if "c3d" not in header and "angles" not in header and "motion" not in header:
+        raise fail("c3d", "missing: the manifest needs a c3d, an angles or a motion column")
     for name in header:
         if name in LOAD_CELL_COLUMNS and not load_cell:
             # run as a condition it would silently drop the force on the head
@@ -459,7 +484,7 @@ def load_trial(spec: TrialSpec, *, emg_required: bool = True) -> Trial:
         angles_rate=spec.angles_rate, angles_columns=spec.angles_columns or None, emg_rate=spec.emg_rate,
         emg_channels=spec.emg_channels or None, emg_units=spec.emg_units, exclude_channels=spec.exclude_channels,
         helmet=spec.helmet, percentile=spec.percentile, sex=spec.sex, emg_required=emg_required,
-        markers=spec.markers, max_gap_s=spec.max_gap_s)
+        markers=spec.markers, max_gap_s=spec.max_gap_s, motion=spec.motion, motion_columns=spec.motion_columns)
     trial = trial.replace(name=spec.trial)
     if spec.force is None:
         return trial
