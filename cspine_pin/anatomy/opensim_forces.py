@@ -15,14 +15,15 @@ Every law maps exactly, as an OpenSim ``ExpressionBasedFunction`` (Lepton) of th
   activation dynamics in either), pennation 0.  The one difference: OpenSim's RigidTendonMuscle
   clamps f_PE to [0, 10] (RigidTendonMuscle::calcMuscleLengthInfo), which our law reaches at
   l̃ = 1 + l_max ln(1 + 10 (e^{k_PE} − 1))/k_PE = 2.05 rest lengths (:data:`PASSIVE_CLAMP`);
-  beyond it OpenSim's passive force stays at 10 F_max where ours grows on.  Random postures at
-  the joint limits stretch 0-3 of the 220 elements that far (tests/test_osim.py); held postures none.
+  beyond it OpenSim's passive force stays at 10 F_max where ours grows on.  Random postures within
+  the joint limits stretch 0-5 of the 220 elements that far (tests/test_osim.py); the seven postures
+  of §4.2.1 stretch none beyond 1.83 rest lengths (rot45ext30).
 * **Ligament elements → ``Ligament``** with ``pcsa_force`` 1 N and the force-length curve eq 3.11-3.12
   (erf) in newtons of λ = ℓ/``resting_length``.  OpenSim's Ligament gives no force at or below
   its resting length; eq 3.11 never quite reaches 0 below slack, so ``resting_length`` is put
   where eq 3.11's toe has fallen to (k σ/√2π) e^{−50} of its scale (μ + ξ = −10 σ) or, if that
   is shorter, at 10 % of the slack length: :func:`ligament_cutoff_force_N` is the force left out
-  there (below 1e-20 N for this anatomy).
+  there (4e-19 N at most for this anatomy).
 * **Discs → ``ExpressionBasedCoordinateForce``** on each rotation of a disc level, eq 3.13 in
   degrees of the coordinate (rad in OpenSim), the same restoring sign.
 """
