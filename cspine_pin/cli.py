@@ -276,7 +276,7 @@ def _export_osim_parser(sub) -> None:
     p.set_defaults(func=_export_osim)
 
 
-def _motion_options(p: argparse.ArgumentParser) -> None:
+def _opensim_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("trial (OpenSim motion)")
     g.add_argument("--motion", metavar="FILE", help="an OpenSim .mot/.sto file instead of --angles (with --emg): "
                                                     "the exported model's coordinates (C5_C6_flexion, ...) as every "
@@ -345,7 +345,8 @@ def _soft_option(group) -> None:
 
 def _run_parser(sub) -> None:
     p = sub.add_parser("run", help="compression and shear at every level for one trial",
-                       description="Read a trial (an angle file and an EMG file, or a C3D file), build the "
+                       description="Read a trial (an angle file and an EMG file, a C3D file, or an OpenSim motion "
+                                   "and an EMG file), build the "
                                    "subject's model, solve every frame and write DIR/result.nc (every variable, "
                                    "frame by frame) and DIR/summary.csv (median loads per level over the solved "
                                    "frames).",
@@ -388,7 +389,7 @@ def _run_parser(sub) -> None:
     g.add_argument("--emg-gaps", choices=EMG_GAP_POLICIES, default="refuse",
                    help="NaN samples (dropouts) in the trial's EMG: refuse (default) or mask: the channel's muscles "
                         "follow the undriven rule within 1/f_c of the gap, the frames flagged emg_masked")
-    _motion_options(p)
+    _opensim_options(p)
     g = p.add_argument_group("subject")
     g.add_argument("--helmet", choices=HELMETS, help="Table 5.1's conditions (default none, C3D: the file's)")
     g.add_argument("--percentile", type=float, help="stature percentile in (0, 100) (default 50)")

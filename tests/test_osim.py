@@ -17,6 +17,7 @@ from cspine_pin.cli import main
 from cspine_pin.exceptions import InvalidInputError
 from cspine_pin.io.manifest import load_trial, read_manifest, write_manifest
 from cspine_pin.io.opensim_files import ROTATION_COORDINATES, read_motion, read_storage, write_storage
+from cspine_pin.io.tables import thesis_emg_channels
 from cspine_pin.io.trial_files import read_trial_files
 from cspine_pin.model.dynamics import inverse_dynamics
 from cspine_pin.model.kinematics import angles_from_rotation, posture_from_angles, rates, skull_rotations
@@ -355,6 +356,10 @@ def test_bad_motion_files_are_one_line_errors_naming_the_field(exported, neck, p
     (tmp_path / "text.mot").write_text("\n".join(lines))
     with pytest.raises(InvalidInputError, match="line 9, column neck_flexion: not a number"):
         read_storage(tmp_path / "text.mot")
+    uneven = tmp_path / "uneven.mot"
+    write_storage(uneven, np.r_[0.0, 0.02, 0.05, 0.06], {r: np.zeros(4) for r in ROTATIONS}, in_degrees=True)
+    with pytest.raises(InvalidInputError, match="uneven.mot: time: frames are not uniformly spaced"):
+        read_motion(uneven)
     # a translation the exported model keeps locked (OpenSim itself refuses to move it)
     angles = np.degrees(postures[:, neck.rotational_index]).reshape(len(postures), -1)
     columns = dict(zip(ROTATION_COORDINATES, angles.T))
@@ -396,6 +401,15 @@ def test_a_motion_on_the_command_line_with_its_loads_as_sto(neck, tmp_path, caps
     assert labels == [f"{lvl}_{c}_N" for lvl in LEVELS for c in ("compression", "ap_shear", "ml_shear")]
     forces = osim.TimeSeriesTable(str(out / "muscle_forces.sto"))
     assert list(forces.getColumnLabels()) == list(Anatomy(neck).muscles.element_names)
+    # with EMG, the EMG-assisted solver (the motion's time column is the trial's clock)
+    emg_t = np.arange(int(0.6 * 1500)) / 1500.0
+    channels = thesis_emg_channels()
+    np.savetxt(tmp_path / "emg.csv", np.column_stack([emg_t, 0.05 + 0.01 * np.sin(
+        2 * np.pi * np.outer(emg_t, 1.0 + np.arange(len(channels))))]),
+               delimiter=",", header=",".join(("time_s",) + channels), comments="", fmt="%.9g")
+    code = main(["run", "--motion", str(tmp_path / "flex.mot"), "--emg", str(tmp_path / "emg.csv"), "--emg-units",
+                 "fraction", "--helmet", "hNVG", "--out", str(tmp_path / "emg_out")])
+    assert code in (0, 1) and (tmp_path / "emg_out" / "result.nc").is_file()
     trial = read_trial_files(motion=tmp_path / "flex.mot", helmet="hNVG", emg_required=False)
     result = run_trial(neck, trial, "static_optimization")
     result.to_sto(tmp_path)
@@ -433,3 +447,13 @@ def test_a_manifest_runs_a_motion_with_its_coordinate_map(tmp_path):
     (tmp_path / "bad.csv").write_text("trial,motion,angles\nm3,other.mot,other.mot\n")
     with pytest.raises(InvalidInputError, match="column angles: does not apply with a motion file"):
         read_manifest(tmp_path / "bad.csv")
+
+
+def test_gravity_of_a_tilted_still_trunk_and_bad_gravity(neck, tmp_path):
+    tilt = np.array([0.0, 0.0, -9.81]) @ np.array([[1.0, 0.0, 0.0], [0.0, 0.8, -0.6], [0.0, 0.6, 0.8]])
+    model, _ = load(neck.to_osim(tmp_path / "tilted.osim", gravity_m_s2=tilt))
+    gravity = model.getGravity()
+    assert np.allclose([gravity.get(i) for i in range(3)], tilt, rtol=1e-15)
+    with pytest.raises(InvalidInputError, match="gravity_m_s2: must be three finite numbers"):
+        neck.to_osim(tmp_path / "bad.osim", gravity_m_s2=(0.0, np.nan, -9.81))
+    assert not (tmp_path / "bad.osim").exists()

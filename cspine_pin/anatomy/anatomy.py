@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -289,7 +290,7 @@ class Anatomy:
         jac = self.paths.evaluate(self.paths.create_data(), q).jacobian[self.muscle_slice()]
         return -jac[:, self.neck.rotational_index] * 1e3
 
-    def to_osim(self, path, **kwargs):
+    def to_osim(self, path: str | Path, **kwargs: Any) -> Path:
         """Write the subject's whole neck as an OpenSim 4 model: the NeckModel's bodies and joints
         (:meth:`NeckModel.to_osim`, ``kwargs`` go there) and every muscle element, ligament element
         and disc as OpenSim forces (:mod:`cspine_pin.anatomy.opensim_forces`).  Returns the path written."""

@@ -249,9 +249,13 @@ def read_motion(path: str | Path, columns: str | Sequence[str] | Mapping[str, st
     storage = read_storage(path)
     kind, angles = motion_kinematics(storage, mapping, field)
     trial_fields.setdefault("name", Path(path).stem)
-    if kind == "joint_angles":
-        return Trial.from_joint_angles(angles, time_s=storage.time_s, **trial_fields)
-    return Trial.from_angles(angles, time_s=storage.time_s, **trial_fields)
+    build = Trial.from_joint_angles if kind == "joint_angles" else Trial.from_angles
+    try:
+        return build(angles, time_s=storage.time_s, **trial_fields)
+    except InvalidInputError as exc:
+        if exc.field != "time_s":
+            raise
+        raise InvalidInputError(f"{storage.path}: time", exc.problem) from exc
 
 
 def write_storage(path: str | Path, time_s: np.ndarray, columns: Mapping[str, np.ndarray], *, name: str = "cspine",

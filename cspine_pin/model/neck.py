@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import xml.etree.ElementTree as ET
+from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -198,7 +200,8 @@ class NeckModel:
         angles = np.array([[flexion, lateral_bending, axial_rotation]], dtype=float)
         return posture_from_angles(self, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)[0]
 
-    def to_osim(self, path, forces: Sequence = (), *, gravity_m_s2: Sequence[float] = (0.0, 0.0, -9.81)):
+    def to_osim(self, path: str | Path, forces: Sequence[ET.Element] = (), *,
+                gravity_m_s2: Sequence[float] | None = None) -> Path:
         """Write this neck as an OpenSim 4 model (``.osim``, meshes in ``Geometry/`` beside it).
 
         The multibody system only (bodies, joints, coordinates, meshes, helmet:

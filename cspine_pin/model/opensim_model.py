@@ -49,7 +49,6 @@ GEOMETRY_DIR = "Geometry"
 DOF_AXES: dict[str, tuple[float, float, float]] = {
     "flexion": (0.0, 1.0, 0.0), "lateral_bending": (-1.0, 0.0, 0.0), "axial_rotation": (0.0, 0.0, 1.0),
     "ap_shear": (1.0, 0.0, 0.0), "ml_shear": (0.0, 1.0, 0.0), "compression": (0.0, 0.0, 1.0)}
-GRAVITY_M_S2 = (0.0, 0.0, -9.81)
 
 
 def number(x: float) -> str:
@@ -187,16 +186,16 @@ def _level_joint(joints: ET.Element, urdf: _Urdf, level: str, parent: str, child
 
 
 def osim_document(neck: "NeckModel", forces: Sequence[ET.Element] = (), *,
-                  gravity_m_s2: Sequence[float] = GRAVITY_M_S2, mesh_dir: str = GEOMETRY_DIR) -> ET.ElementTree:
+                  gravity_m_s2: Sequence[float] | None = None, mesh_dir: str = GEOMETRY_DIR) -> ET.ElementTree:
     """The ``.osim`` document of ``neck`` (module docstring), with ``forces`` in its ForceSet.
 
     Args:
         neck: the subject's NeckModel.
         forces: OpenSim force elements (muscles, ligaments, ...) to put in the ForceSet.
-        gravity_m_s2: gravity in the ground (thorax) frame, default (0, 0, −9.81).
+        gravity_m_s2: gravity in the ground (thorax) frame; default the Pinocchio model's, (0, 0, −9.81).
         mesh_dir: where the mesh files are named to be, relative to the .osim file.
     """
-    g = np.asarray(gravity_m_s2, dtype=float)
+    g = np.array(neck.model.gravity.linear if gravity_m_s2 is None else gravity_m_s2, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise InvalidInputError("gravity_m_s2", f"must be three finite numbers, got {gravity_m_s2!r}")
     urdf = _Urdf(neck.urdf)
@@ -234,7 +233,7 @@ def osim_document(neck: "NeckModel", forces: Sequence[ET.Element] = (), *,
 
 
 def write_osim(neck: "NeckModel", path: str | Path, forces: Sequence[ET.Element] = (), *,
-               gravity_m_s2: Sequence[float] = GRAVITY_M_S2) -> Path:
+               gravity_m_s2: Sequence[float] | None = None) -> Path:
     """Write ``neck`` (and ``forces``) as an OpenSim model to ``path``, its meshes to ``Geometry/`` beside it.
 
     Each file is written atomically; the path is checked before any work (InvalidInputError naming
