@@ -1,6 +1,8 @@
 """The anatomy's tissues as OpenSim force elements: muscles, ligaments, discs (for ``Anatomy.to_osim``).
 
-Every law maps exactly, as an OpenSim ``ExpressionBasedFunction`` (Lepton) of the law itself:
+Every law is written as an OpenSim ``ExpressionBasedFunction`` (Lepton) of the law itself, so the
+laws map exactly but for two details OpenSim imposes (the passive clamp and the ligament's slack
+below, both measured):
 
 * **Muscle elements → ``RigidTendonMuscle``**, the path the element's own points (origin, via
   points, insertion) on the same bodies.  Our musculotendon is a contractile element whose rest
@@ -39,7 +41,7 @@ import numpy as np
 from ..model.neck import LEVEL_CHILD
 from ..model.opensim_model import body_path, coordinate_name, number, numbers, sub
 from ..names import ROTATIONS, SEGMENTS
-from .tissues import SQRT_2PI, HillParameters, ligament_curve_N
+from .tissues import SQRT_2PI, HillParameters
 
 if TYPE_CHECKING:                   # the anatomy is only an argument here; anatomy imports this module
     from .anatomy import Anatomy
