@@ -19,20 +19,22 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .anatomy import Anatomy, capacity_Nm, muscle_summary
-from .anatomy.tissues import HillParameters
+from .anatomy.passive import DIRECTIONS as PASSIVE_DIRECTIONS, in_vitro_comparison, passive_moment_Nm
 from .emg import EMG_GAP_POLICIES, UNDRIVEN_RULES, validate_undriven
 from .exceptions import ConvergenceError, CspinePinError, InvalidInputError, OutOfRangeOfMotionError, UsageError
 from .files import check_output, remove_stale_temporaries, write_atomically
 from .io import EMG_UNIT_OPTIONS, read_trial_files
 from .io.gaps import MAX_GAP_S, describe_gaps, validate_max_gap
+from .io.manifest import load_trial, read_manifest
 from .model import NeckModel
+from .model.neck import DEFAULT_SPECIFIC_TENSION_N_CM2, validate_specific_tension
 from .names import HELMETS, SEXES, SUMMARY_COLUMNS
 from .pipeline import NeckEvaluator, run_trial
 from .solve.optimization import SOLVERS
 from .study.batch import check_workers, run_batch
 from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
 from .study.demo import report, run_demo
-from .study.strength import EXERTIONS, strength_table
+from .study.strength import EXERTIONS, calibrate_strength, strength_table
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (files.write_atomically)."""
@@ -48,7 +50,8 @@ def _urdf(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
+    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet,
+                           specific_tension_N_cm2=_tension(args))
     anat = Anatomy(neck)
     muscles = muscle_summary(anat)
     ligaments = [{"name": n, "level": lvl, "elements": int(np.sum(anat.ligaments.element_ligament == i))}
@@ -72,6 +75,8 @@ def _info(args: argparse.Namespace) -> int:
         info["strength"] = {e: {"load": r.load, "unit": "N" if EXERTIONS[e][1] is not None else "N·m",
                                 "moment_Nm": r.moment_Nm, "limiting_levels": list(r.limiting_levels)}
                             for e, r in table.items()}
+    if args.passive:
+        info["passive"] = _passive_info(anat)
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
@@ -104,7 +109,47 @@ def _info(args: argparse.Namespace) -> int:
             m = r["moment_Nm"]
             print(f"{e:15s} {r['load']:8.1f} {r['unit']:3s} {m['C0-C1']:10.1f} {m['C4-C5']:10.1f} {m['C7-T1']:10.1f}  "
                   f"{', '.join(r['limiting_levels'])}")
+    if args.passive:
+        _print_passive(info["passive"])
     return 0
+
+
+#: Angles (°) at which ``cspine info --passive`` samples every level's passive moment.
+PASSIVE_ANGLES_DEG = tuple(float(a) for a in np.arange(0.0, 30.01, 2.5))
+
+
+def _passive_info(anat: Anatomy) -> dict:
+    """The passive moment-angle curves of every level and direction and the in-vitro comparison."""
+    curves = {lvl: {d: [round(float(m), 6) for m in passive_moment_Nm(anat, lvl, d, PASSIVE_ANGLES_DEG)]
+                    for d in PASSIVE_DIRECTIONS} for lvl in anat.neck.levels}
+    rows = [{"study": c.target.study, "table": c.target.table, "moment_Nm": c.target.moment_Nm,
+             "level": c.target.level, "motion": c.target.motion, "in_vitro_rom_deg": c.target.rom_deg,
+             "in_vitro_sd_deg": c.target.sd_deg, "model_angles_deg": c.angles_deg,
+             "model_rom_deg": c.model_rom_deg, "within_2sd": c.within_2sd} for c in in_vitro_comparison(anat)]
+    with_sd = [r for r in rows if r["within_2sd"] is not None]
+    return {"angles_deg": list(PASSIVE_ANGLES_DEG), "moment_Nm": curves, "in_vitro": rows,
+            "within_2sd": sum(r["within_2sd"] for r in with_sd), "targets_with_sd": len(with_sd)}
+
+
+def _print_passive(passive: dict) -> None:
+    print("\npassive moment (N·m) holding one level at an angle, muscles off, the other levels neutral "
+          "(cspine_pin.anatomy.passive)")
+    angles = passive["angles_deg"]
+    shown = [i for i, a in enumerate(angles) if a in (5.0, 10.0, 20.0, 30.0)]
+    print(f"{'level':6s} {'direction':15s} " + " ".join(f"{angles[i]:>7g}°" for i in shown))
+    for lvl, curves in passive["moment_Nm"].items():
+        for d, m in curves.items():
+            print(f"{lvl:6s} {d:15s} " + " ".join(f"{m[i]:8.2f}" for i in shown))
+    print("\nrange of motion under each study's test moment, both directions (Tables 2.14-2.16)")
+    print(f"{'study':28s} {'table':5s} {'N·m':>5s} {'level':6s} {'motion':18s} {'in vitro °':>12s} {'model °':>8s}  "
+          "within 2 SD")
+    for r in passive["in_vitro"]:
+        sd = "" if r["in_vitro_sd_deg"] is None else f" ({r['in_vitro_sd_deg']:g})"
+        within = {True: "yes", False: "no", None: "(no SD)"}[r["within_2sd"]]
+        print(f"{r['study']:28s} {r['table']:5s} {r['moment_Nm']:5g} {r['level']:6s} {r['motion']:18s} "
+              f"{r['in_vitro_rom_deg']:>6g}{sd:<6s} {r['model_rom_deg']:8.1f}  {within}")
+    print(f"\n{passive['within_2sd']} of {passive['targets_with_sd']} targets with an SD lie within the "
+          f"study's mean ± 2 SD")
 
 
 # --- cspine run ------------------------------------------------------------------------------------
@@ -214,7 +259,8 @@ def _run(args: argparse.Namespace) -> int:
         raise InvalidInputError("--solver", f"unknown solver {args.solver!r}; known: {', '.join(SOLVERS)}")
     undriven, undriven_value = _undriven(args)
     trial = read_run_trial(args)
-    model = NeckModel.build(percentile=trial.subject.percentile, sex=trial.subject.sex, helmet=trial.helmet)
+    model = NeckModel.build(percentile=trial.subject.percentile, sex=trial.subject.sex, helmet=trial.helmet,
+                            specific_tension_N_cm2=_tension(args))
     options = {"soft": args.soft}
     if not args.plausibility:
         print("cspine run: warning: --no-plausibility: implausible motion (marker jumps, head-thorax angular "
@@ -242,20 +288,13 @@ def _run(args: argparse.Namespace) -> int:
 
 
 # --- OpenSim: cspine export-osim, cspine run --motion / --sto (issue 19) ---------------------------
-#: Table 3.6's range of the maximal isometric stress σ_max (N/cm²).
-SPECIFIC_TENSION_RANGE_N_CM2 = (25.0, 100.0)
-
-
 def _export_osim(args: argparse.Namespace) -> int:
     out = check_output(args.out, "--out", "file")
-    lo, hi = SPECIFIC_TENSION_RANGE_N_CM2
-    sigma = args.specific_tension
-    if not (np.isfinite(sigma) and lo <= sigma <= hi):
-        raise InvalidInputError("--specific-tension", f"{sigma:g} N/cm² is outside Table 3.6's {lo:g}-{hi:g} N/cm²")
-    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet)
-    anatomy = Anatomy(neck, HillParameters(sigma_max_N_cm2=sigma))
+    neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet,
+                           specific_tension_N_cm2=_tension(args))
+    anatomy = Anatomy(neck)
     anatomy.to_osim(out)
-    print(f"{neck!r}\n{anatomy!r}, σ_max {sigma:g} N/cm²\nwrote {out} and its meshes in {out.parent / 'Geometry'}")
+    print(f"{neck!r}\n{anatomy!r}\nwrote {out} and its meshes in {out.parent / 'Geometry'}")
     return 0
 
 
@@ -265,13 +304,11 @@ def _export_osim_parser(sub) -> None:
                                    "mass, inertias), one CustomJoint per level with the model's three rotations "
                                    "(translations as locked coordinates), the bone meshes (copied to Geometry/ "
                                    "beside FILE), every muscle element as a RigidTendonMuscle, every ligament "
-                                   "element as a Ligament and the discs as coordinate forces, each law exactly "
+                                   "element as a Ligament and the discs as coordinate forces, each law written as itself "
                                    "(README, From and to OpenSim).",
                        epilog="Exit status: 0 written; 2 bad option, nothing written.")
     _subject_options(p)
-    p.add_argument("--specific-tension", metavar="N_CM2", type=float, default=HillParameters().sigma_max_N_cm2,
-                   help="maximal isometric stress σ_max of the muscles, N/cm² (default 35, Table 3.6's range "
-                        "25-100): F_max = σ_max · PCSA")
+    _tension_option(p)
     p.add_argument("--out", metavar="FILE", required=True, help=".osim file to write")
     p.set_defaults(func=_export_osim)
 
@@ -336,6 +373,20 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+def _tension_option(group, batch: bool = False) -> None:
+    group.add_argument("--specific-tension", metavar="SIGMA", type=float,
+                       help="the muscles' maximal isometric stress σ_max, N/cm² (F_max = σ_max · PCSA), in (0, 200]; "
+                            + ("the manifest's specific_tension column overrides it per trial; " if batch else "")
+                            + f"default Table 3.6's {DEFAULT_SPECIFIC_TENSION_N_CM2:g}")
+
+
+def _tension(args: argparse.Namespace) -> float:
+    """--specific-tension, checked under its option's name."""
+    if args.specific_tension is None:
+        return DEFAULT_SPECIFIC_TENSION_N_CM2
+    return validate_specific_tension(args.specific_tension, "--specific-tension")
+
+
 def _soft_option(group) -> None:
     group.add_argument("--soft", action=argparse.BooleanOptionalAction, default=True,
                    help="a frame the muscles cannot balance gets the minimal moment residual, then the solver's cost "
@@ -394,6 +445,7 @@ def _run_parser(sub) -> None:
     g.add_argument("--helmet", choices=HELMETS, help="Table 5.1's conditions (default none, C3D: the file's)")
     g.add_argument("--percentile", type=float, help="stature percentile in (0, 100) (default 50)")
     g.add_argument("--sex", choices=SEXES, help="default male")
+    _tension_option(g)
     g = p.add_argument_group("solver")
     g.add_argument("--solver", default="emg_assisted", choices=tuple(SOLVERS), help="default emg_assisted")
     _soft_option(g)
@@ -424,6 +476,8 @@ def _batch(args: argparse.Namespace) -> int:
               else ""), flush=True)
 
     options = {"soft": args.soft}
+    if args.specific_tension is not None:
+        options["specific_tension"] = validate_specific_tension(args.specific_tension, "--specific-tension")
     result = run_batch(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
                        solver=args.solver, undriven=undriven, undriven_value=undriven_value, exact=args.exact,
                        force=args.force, progress=sys.stderr.isatty(), on_start=started, **options)
@@ -469,8 +523,49 @@ def _batch_parser(sub) -> None:
     g.add_argument("--undriven-value", metavar="X", type=float, help="activation of undriven muscles, fraction "
                                                                      "of MVE (implies --undriven constant)")
     _soft_option(g)
+    _tension_option(g, batch=True)
     g.add_argument("--exact", action="store_true", help="refine the posture so the skull orientation is exact")
     p.set_defaults(func=_batch)
+
+
+# --- cspine calibrate-strength ---------------------------------------------------------------------
+def _calibrate(args: argparse.Namespace) -> int:
+    manifest = read_manifest(args.manifest, solvers=SOLVERS, load_cell=True)
+    trials = [load_trial(spec, emg_required=False) for spec in manifest]
+    subjects = sorted({(t.subject.percentile, t.subject.sex, t.helmet) for t in trials})
+    if len(subjects) != 1:
+        raise InvalidInputError("manifest", "the MVC trials of one subject (percentile, sex, helmet), got "
+                                + "; ".join(f"{p:g} {s} {h}" for p, s, h in subjects))
+    percentile, sex, helmet = subjects[0]
+    model = NeckModel.build(percentile=percentile, sex=sex, helmet=helmet, specific_tension_N_cm2=_tension(args))
+    cal = calibrate_strength(model, trials)
+    if args.json:
+        print(json.dumps({"specific_tension_N_cm2": cal.specific_tension_N_cm2,
+                          "within_literature": cal.within_literature,
+                          "trials": [{"trial": f.trial, "mvc_N": f.peak_N, "model_N": load, "relative_error": float(e)}
+                                     for f, load, e in zip(cal.forces, cal.model_load_N, cal.relative_error)]},
+                         indent=2))
+    else:
+        print(cal.report())
+        print(f"use it: --specific-tension {cal.specific_tension_N_cm2:.1f} (cspine run, batch, info) or the "
+              "manifest's specific_tension column")
+    return 0
+
+
+def _calibrate_parser(sub) -> None:
+    p = sub.add_parser("calibrate-strength", help="fit σ_max so the model is as strong as a subject's MVC trials",
+                       description="Read a manifest of one subject's MVC trials (each with its load cell: the "
+                                   "force column, or LC_Fx/LC_Fy/LC_Fz in the C3D file, and its load point), take "
+                                   "each trial's peak force (its mean over the strongest 0.5 s) and fit the one "
+                                   "σ_max with which the model's isometric strength, every level balanced, "
+                                   "matches them in the least-squares sense; print it, its check against Table "
+                                   "3.6's 25-100 N/cm² and the fit per trial.",
+                       epilog="Exit status: 0 fitted (a value outside 25-100 is printed as OUTSIDE); 1 no σ_max "
+                              "in (0, 200] fits; 2 bad manifest or a trial without a load cell.")
+    p.add_argument("manifest", metavar="MANIFEST.csv", help="the MVC trials (docs/manifest.md)")
+    _tension_option(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_calibrate)
 
 
 # --- cspine demo -----------------------------------------------------------------------------------
@@ -521,13 +616,18 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and the maximal isometric moment of every level, --strength the largest "
                                    "load on the head the muscles hold with every level balanced.")
     _subject_options(p)
+    _tension_option(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--moment-arms", action="store_true", help="add moment arms (mm) and capacity (N·m)")
     p.add_argument("--strength", action="store_true",
                    help="add isometric strength: the largest pad force (N) or moment (N·m) held in each exertion")
+    p.add_argument("--passive", action="store_true",
+                   help="add every level's passive moment-angle curve (ligaments and disc, muscles off) and its "
+                        "range of motion under each in-vitro study's test moment (Tables 2.14-2.16)")
     p.set_defaults(func=_info)
     _demo_parser(sub)
     _export_osim_parser(sub)
+    _calibrate_parser(sub)
     _run_parser(sub)
     _batch_parser(sub)
     p = sub.add_parser("bench", help="time the per-frame pipeline against the thesis's method",

@@ -12,7 +12,7 @@ import pytest
 from cspine_pin import NeckModel, SyntheticSubject, run_trial
 from cspine_pin.anatomy import Anatomy
 from cspine_pin.anatomy.opensim_forces import (PASSIVE_CLAMP, ligament_cutoff_force_N, muscle_elements)
-from cspine_pin.anatomy.tissues import HillParameters, muscle_force_N
+from cspine_pin.anatomy.tissues import muscle_force_N
 from cspine_pin.cli import main
 from cspine_pin.exceptions import InvalidInputError
 from cspine_pin.io.manifest import load_trial, read_manifest, write_manifest
@@ -266,16 +266,16 @@ def test_specific_tension_sets_f_max_and_the_cli_writes_a_model_opensim_loads(tm
     out = tmp_path / "model" / "neck.osim"
     assert main(["export-osim", "--out", str(out), "--helmet", "hOnly", "--specific-tension", "50"]) == 0
     model, _ = load(out)
-    anatomy = Anatomy(NeckModel.build(helmet="hOnly"), HillParameters(sigma_max_N_cm2=50.0))
+    anatomy = Anatomy(NeckModel.build(helmet="hOnly", specific_tension_N_cm2=50.0))
     muscle = model.getMuscles().get(anatomy.muscles.element_names[0])
     assert muscle.getMaxIsometricForce() == pytest.approx(50.0 * anatomy.muscles.element_pcsa_cm2[0], rel=1e-15)
     assert model.getBodySet().get("helmet").getMass() > 0
 
 
 def test_export_refuses_bad_options_in_one_line(tmp_path, capsys):
-    assert main(["export-osim", "--out", str(tmp_path / "a.osim"), "--specific-tension", "5"]) == 2
+    assert main(["export-osim", "--out", str(tmp_path / "a.osim"), "--specific-tension", "250"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "--specific-tension" in err and "25-100" in err
+    assert err.count("\n") == 0 and "--specific-tension" in err
     (tmp_path / "d").mkdir()
     assert main(["export-osim", "--out", str(tmp_path / "d")]) == 2
     assert "--out" in capsys.readouterr().err
