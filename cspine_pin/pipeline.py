@@ -22,6 +22,7 @@ vertebra exerts on the superior one.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -36,9 +37,10 @@ from .anatomy.tissues import muscle_force_N
 from .emg import EmgMap
 from .exceptions import InvalidInputError
 from .files import write_atomically
+from .io.opensim_files import write_storage
 from .io.plausibility import bridge, check_kinematics, hold
 from .model.dynamics import InverseDynamics
-from .model.kinematics import posture_from_angles, rates
+from .model.kinematics import posture_from_angles, posture_from_joint_angles, rates
 from .model.neck import NeckModel
 from .names import COMPONENTS, ROTATIONS
 from .solve.optimization import SOLVERS, Solver
@@ -284,6 +286,31 @@ class TrialResult:
         encoding = self.netcdf_encoding()
         write_atomically(path, lambda tmp: self.dataset.to_netcdf(tmp, engine="netcdf4", encoding=encoding))
 
+    #: The OpenSim storage files :meth:`to_sto` writes.
+    STO_FILES = ("joint_loads.sto", "muscle_forces.sto")
+
+    def to_sto(self, directory: str | Path) -> list[Path]:
+        """The joint loads and muscle forces as OpenSim storage files in ``directory`` (beside result.nc).
+
+        ``joint_loads.sto``: the bone-on-bone load of every level, N, columns ``<level>_<component>_N``
+        (``C5-C6_compression_N``, ``C5-C6_ap_shear_N``, ``C5-C6_ml_shear_N``; DESIGN.md's signs);
+        ``muscle_forces.sto``: every muscle element's force from the solver (``gained_force_N``), N,
+        columns named as the exported model's muscles (``Anatomy.to_osim``).  NaN where the
+        frame has no loads.  Each written atomically; returns the paths.
+        """
+        ds = self.dataset
+        out = Path(directory)
+        time = ds["time"].values
+        loads = ds["joint_load_N"]
+        columns = {f"{lvl}_{c}_N": loads.sel(level=lvl, component=c).values
+                   for lvl in ds["level"].values for c in ds["component"].values}
+        write_storage(out / self.STO_FILES[0], time, columns, name="joint_loads")
+        forces = ds["gained_force_N"]
+        write_storage(out / self.STO_FILES[1], time,
+                      {str(m): forces.sel(muscle_element=m).values for m in ds["muscle_element"].values},
+                      name="muscle_forces")
+        return [out / name for name in self.STO_FILES]
+
     def __repr__(self) -> str:
         ds = self.dataset
         return (f"TrialResult({ds.sizes['time']} frames, {ds.sizes['level']} levels, "
@@ -361,6 +388,10 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
     anat = ev.anatomy
     n = trial.n_frames
     angles, thorax = trial.angles_deg, trial.thorax_rotation
+    joint_angles = getattr(trial, "joint_angles_deg", None)
+    if joint_angles is not None and exact:
+        raise InvalidInputError("exact", "applies to head-thorax angles; this trial gives every level's own angles "
+                                         "(the posture itself, nothing to refine)")
     implausible = np.zeros(n, dtype=bool)
     if plausibility:
         check = check_kinematics(trial.angles_deg, trial.rate_hz, trial.markers_m, trial.unmeasured)
@@ -368,8 +399,12 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
         if check.any:
             # bridged before the low-pass, so the fault does not leak into its neighbours
             angles = bridge(angles, implausible)
+            joint_angles = None if joint_angles is None else bridge(joint_angles, implausible)
             thorax = None if thorax is None else hold(thorax, implausible)
-    q_raw = posture_from_angles(model, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
+    if joint_angles is not None:
+        q_raw = posture_from_joint_angles(model, joint_angles, rom_tolerance_deg=rom_tolerance_deg)
+    else:
+        q_raw = posture_from_angles(model, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
     q, v, a = rates(q_raw, trial.rate_hz, cutoff_hz)
     loads = ev.dynamics.compute(q, v, a, trunk_rotation=thorax,
                                 external_force_N=trial.external_force_N, external_moment_Nm=trial.external_moment_Nm,
