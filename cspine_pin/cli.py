@@ -484,6 +484,7 @@ def _batch(args: argparse.Namespace) -> int:
     if args.specific_tension is not None:
         options["specific_tension"] = tension["specific_tension_N_cm2"]
     options["flexor_specific_tension"] = tension["flexor_specific_tension_N_cm2"]
+    options["sto"] = args.sto
     result = run_batch(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
                        solver=args.solver, undriven=undriven, undriven_value=undriven_value, exact=args.exact,
                        force=args.force, progress=sys.stderr.isatty(), on_start=started, **options)
@@ -531,6 +532,8 @@ def _batch_parser(sub) -> None:
     _soft_option(g)
     _tension_option(g, batch=True)
     g.add_argument("--exact", action="store_true", help="refine the posture so the skull orientation is exact")
+    p.add_argument("--sto", action="store_true", help="also write each trial's joint_loads.sto and "
+                                                      "muscle_forces.sto (OpenSim storage files) beside its result.nc")
     p.set_defaults(func=_batch)
 
 

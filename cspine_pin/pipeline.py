@@ -298,18 +298,26 @@ class TrialResult:
         columns named as the exported model's muscles (``Anatomy.to_osim``).  NaN where the
         frame has no loads.  Each written atomically; returns the paths.
         """
-        ds = self.dataset
         out = Path(directory)
-        time = ds["time"].values
+        self.write_joint_loads_sto(out / self.STO_FILES[0])
+        self.write_muscle_forces_sto(out / self.STO_FILES[1])
+        return [out / name for name in self.STO_FILES]
+
+    def write_joint_loads_sto(self, path: str | Path) -> None:
+        """joint_loads.sto of :meth:`to_sto` at ``path``, atomically."""
+        ds = self.dataset
         loads = ds["joint_load_N"]
         columns = {f"{lvl}_{c}_N": loads.sel(level=lvl, component=c).values
                    for lvl in ds["level"].values for c in ds["component"].values}
-        write_storage(out / self.STO_FILES[0], time, columns, name="joint_loads")
+        write_storage(path, ds["time"].values, columns, name="joint_loads")
+
+    def write_muscle_forces_sto(self, path: str | Path) -> None:
+        """muscle_forces.sto of :meth:`to_sto` at ``path``, atomically."""
+        ds = self.dataset
         forces = ds["gained_force_N"]
-        write_storage(out / self.STO_FILES[1], time,
+        write_storage(path, ds["time"].values,
                       {str(m): forces.sel(muscle_element=m).values for m in ds["muscle_element"].values},
                       name="muscle_forces")
-        return [out / name for name in self.STO_FILES]
 
     def __repr__(self) -> str:
         ds = self.dataset

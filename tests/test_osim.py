@@ -4,6 +4,8 @@ motion files through our reader; our storage files through OpenSim's."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import opensim as osim
 import pinocchio as pin
@@ -437,8 +439,19 @@ def test_a_manifest_runs_a_motion_with_its_coordinate_map(tmp_path):
     assert read_manifest(tmp_path / "again.csv").trials == manifest.trials
     trial = load_trial(spec, emg_required=False)
     assert trial.name == "m1" and np.allclose(trial.angles_deg[:, 1], -4 * t, rtol=1e-15)
-    assert main(["batch", str(tmp_path / "manifest.csv"), "--out", str(tmp_path / "out"), "--workers", "0"]) in (0, 1)
-    assert (tmp_path / "out" / "trials" / "m1" / "result.nc").is_file()
+    assert main(["batch", str(tmp_path / "manifest.csv"), "--out", str(tmp_path / "out"), "--workers", "0",
+                 "--sto"]) == 0
+    done = tmp_path / "out" / "trials" / "m1"
+    assert (done / "result.nc").is_file()
+    # --sto: the loads beside result.nc as OpenSim storage, equal to result.nc's (float32 on disk)
+    import xarray as xr
+    with xr.open_dataset(done / "result.nc") as ds:
+        loads = ds["joint_load_N"].sel(level="C5-C6", component="compression").values
+    sto = read_storage(done / "joint_loads.sto")
+    np.testing.assert_allclose(sto.values[:, sto.labels.index("C5-C6_compression_N")], loads, rtol=1e-6)
+    assert (done / "muscle_forces.sto").is_file()
+    record = json.loads((done / "trial.json").read_text())
+    assert {"joint_loads.sto", "muscle_forces.sto"} <= set(record["outputs"])
     for row, column in (("m2,other.mot,flexion=x;axial_rotation=y,,\n", "motion_columns"),
                         ("m2,,flexion=neck_flexion,,\n", "motion_columns")):
         (tmp_path / "bad.csv").write_text("trial,motion,motion_columns,angles,posture\n" + row)

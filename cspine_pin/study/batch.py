@@ -15,6 +15,7 @@ and never leaves a partial one.  In ``out_dir``::
     trials/<trial>/result.nc      every variable, frame by frame (TrialResult.to_netcdf)
     trials/<trial>/summary.csv    median loads per level over the hold window, solved frames only
     trials/<trial>/trial.json     status, seconds, frames, solved fraction, settings, fingerprint
+    trials/<trial>/*.sto          with ``sto=True`` (``--sto``): joint_loads.sto, muscle_forces.sto
     trials/<trial>/error.txt      a failed trial instead of result.nc and summary.csv: the
                                   exception's type, message and traceback
     summary.csv                   every finished trial: trial, conditions, level, loads, solved_fraction
@@ -90,6 +91,8 @@ class RunSettings:
     solver_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     specific_tension: float | None = None
     flexor_specific_tension: float | None = None
+    #: also write each trial's joint_loads.sto and muscle_forces.sto (TrialResult.to_sto)
+    sto: bool = False
 
     def for_trial(self, spec: TrialSpec) -> dict[str, Any]:
         """run_trial's solver, undriven and undriven_value for this trial (the row's pair replaces the
@@ -212,8 +215,10 @@ def run_one(spec: TrialSpec, out_dir: str | Path, settings: RunSettings, fingerp
         # on a Dask worker xarray would take a cluster-wide dask Lock (a round trip to the scheduler) for
         # every variable it writes; one file written by one task needs none
         with _NETCDF_LOCK, dask.config.set(scheduler="synchronous"):
-            write_outcome(spec.trial, trials_dir, record, {"result.nc": result.to_netcdf,
-                                                           "summary.csv": lambda p: Path(p).write_text(summary)})
+            files = {"result.nc": result.to_netcdf, "summary.csv": lambda p: Path(p).write_text(summary)}
+            if settings.sto:
+                files.update(zip(result.STO_FILES, (result.write_joint_loads_sto, result.write_muscle_forces_sto)))
+            write_outcome(spec.trial, trials_dir, record, files)
         return record
     except Exception as exc:            # one trial's failure is recorded; the batch goes on
         record["seconds"] = time.perf_counter() - start
@@ -272,6 +277,8 @@ def fingerprint(spec: TrialSpec, settings: RunSettings) -> str:
            if k not in ("line", "conditions", "trial")}
     # the settings the trial runs with, not the batch's defaults its row overrides
     run = {**settings.for_trial(spec), "exact": settings.exact, "solver_options": dict(settings.solver_options)}
+    if settings.sto:                    # only then: a run without .sto files keeps its earlier fingerprint
+        run["sto"] = True
     content = {"version": __version__, "row": row, "files": files, "settings": run}
     return hashlib.sha256(json.dumps(content, sort_keys=True, default=repr).encode()).hexdigest()
 
@@ -343,7 +350,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
               undriven: str | None = None, undriven_value: float | None = None, exact: bool = False,
               force: bool = False, progress: bool = False, on_start: Callable[[dict[str, int]], None] | None = None,
               specific_tension: float | None = None, flexor_specific_tension: float | None = None,
-              **solver_options) -> BatchResult:
+              sto: bool = False, **solver_options) -> BatchResult:
     """Run every trial of a manifest, writing each result as it finishes (module docstring for the layout).
 
     Args:
@@ -360,6 +367,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
         specific_tension: the muscles' σ_max (N/cm²) of every trial's model; the manifest's
             specific_tension column overrides it per trial (default Table 3.6's 35);
             flexor_specific_tension likewise for the flexors alone (default the same).
+        sto: also write each trial's loads and muscle forces as OpenSim storage files beside result.nc.
         force: rerun the trials already done too.
         progress: show a progress bar (tqdm, on stderr).
         on_start: called with the counts {"trials", "skipped", "new", "failed", "changed", "forced"}
@@ -391,7 +399,7 @@ def run_batch(manifest: str | Path | Manifest, out_dir: str | Path, *, workers: 
     if flexor_specific_tension is not None:
         flexor_specific_tension = validate_specific_tension(flexor_specific_tension, "flexor_specific_tension")
     settings = RunSettings(solver, undriven, undriven_value, exact, {"soft": True, **solver_options}, specific_tension,
-                           flexor_specific_tension)
+                           flexor_specific_tension, bool(sto))
     for spec in manifest:
         if spec.emg is None and spec.c3d is None and SOLVERS[settings.for_trial(spec)["solver"]].needs_emg:
             raise InvalidInputError(location(manifest.path, spec.line, "emg", spec.trial),
