@@ -22,6 +22,7 @@ vertebra exerts on the superior one.
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Sequence
 
 import numpy as np
@@ -194,7 +195,8 @@ class TrialResult:
     ``rotation``.  Variables (units in their names): ``joint_load_N``, ``net_force_N``,
     ``net_moment_Nm``, ``emg_force_N``, ``gained_force_N``, ``gain``, ``median_gain``,
     ``ligament_force_N``, ``disc_moment_Nm``, ``status``, ``status_note``, ``solved``,
-    ``emg_masked``, ``moment_residual_Nm``, ``max_moment_residual_Nm``.
+    ``emg_masked``, ``moment_residual_Nm``, ``max_moment_residual_Nm``, and ``q`` (time, ``dof``: the
+    posture analysed, Pinocchio's q of the fixed-base model, rad and m, the low-passed kinematics).
 
     A frame's ``status`` is "solved" (the balance met, KKT-verified), "soft" (the muscles cannot
     meet the balance: the minimal moment residual, then the solver's cost around it; its residual
@@ -206,7 +208,8 @@ class TrialResult:
     solved and soft frames are in ``joint_load_N``; those of the others are NaN there (kept in
     ``joint_load_unsolved_N`` for inspection).  ``emg_masked``: a channel's dropout reached the
     frame and its muscles followed the undriven rule (``EmgRecording.gaps="mask"``).  Attributes
-    include ``soft`` (the fallback on), ``undriven`` (the rule the undriven muscles followed, e.g.
+    include ``soft`` (the fallback on), ``percentile``, ``sex``, ``helmet`` and ``scale_factors`` (JSON: the
+    model, rebuilt by ``NeckModel.build`` with them), ``undriven`` (the rule the undriven muscles followed, e.g.
     "constant 0.02") and ``emg_masked_channels``.
     """
 
@@ -478,13 +481,17 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
             "emg_masked": (("time",), emg_masked),
             "moment_residual_Nm": (("time", "rot_dof"), out["moment_residual_Nm"]),
             "max_moment_residual_Nm": (("time",), np.max(np.abs(out["moment_residual_Nm"]), axis=1)),
+            # the posture analysed, so that a result can be shown without its trial (cspine view)
+            "q": (("time", "dof"), q),
         },
         coords={"time": trial.time_s, "level": levels, "component": list(COMPONENTS), "axis": ["x", "y", "z"],
                 "rot_dof": rot_names, "muscle_element": list(t.element_names[:n_muscle]),
                 "muscle": muscle_ids, "ligament_element": list(anat.ligaments.element_names),
-                "disc": list(anat.disc_levels), "rotation": list(ROTATIONS)},
+                "disc": list(anat.disc_levels), "rotation": list(ROTATIONS), "dof": list(model.dof_names)},
         attrs={"solver": solver, "soft": int(bool(solver_options.get("soft"))),
                "emg_masked_channels": ",".join(masked_channels), "undriven": undriven_said, "trial": trial.name, "model": repr(model), "helmet": model.helmet,
+               "percentile": float(model.percentile), "sex": model.sex,
+               "scale_factors": json.dumps({k: [float(x) for x in v] for k, v in model.scale_factors.items()}),
                "exact_kinematics": int(exact), "plausibility": int(bool(plausibility)), "sign_convention": "compression > 0 pressing the bones together; "
                "ap_shear > 0 anterior; ml_shear > 0 toward the right; force of the inferior on the superior vertebra, "
                "level frame"},
