@@ -13,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+import webbrowser
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +26,14 @@ from .files import check_output, remove_stale_temporaries, write_atomically
 from .io import EMG_UNIT_OPTIONS, read_trial_files
 from .io.gaps import MAX_GAP_S, describe_gaps, validate_max_gap
 from .model import NeckModel
-from .names import HELMETS, SEXES, SUMMARY_COLUMNS
+from .names import HELMETS, ROTATIONS, SEXES, SUMMARY_COLUMNS
 from .pipeline import NeckEvaluator, run_trial
 from .solve.optimization import SOLVERS
 from .study.batch import check_workers, run_batch
 from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
 from .study.demo import report, run_demo
 from .study.strength import EXERTIONS, strength_table
+from . import viz
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (files.write_atomically)."""
@@ -445,6 +447,105 @@ def _demo_parser(sub) -> None:
     p.set_defaults(func=_demo)
 
 
+# --- cspine view (issue 17) ------------------------------------------------------------------------
+def parse_posture(text: str | None) -> dict[str, float]:
+    """``flexion=45,axial_rotation=30`` → angles in degrees (InvalidInputError naming --posture)."""
+    angles: dict[str, float] = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in ROTATIONS:
+            raise InvalidInputError("--posture", f"{item.strip()!r} is not ANGLE=DEGREES with ANGLE one of "
+                                                 f"{', '.join(ROTATIONS)}")
+        try:
+            angles[name] = float(value)
+        except ValueError:
+            raise InvalidInputError("--posture", f"{name}: {value.strip()!r} is not a number of degrees") from None
+        if not np.isfinite(angles[name]):
+            raise InvalidInputError("--posture", f"{name}: {value.strip()!r} is not a finite angle")
+    return angles
+
+
+def _view(args: argparse.Namespace) -> int:
+    if (args.result is None) == (not args.model):
+        raise InvalidInputError("RESULT", "give a result file (RESULT.nc) or --model, not both" if args.model
+                                else "give a result file (RESULT.nc) or --model")
+    if args.model and args.frames is not None:
+        raise InvalidInputError("--frames", "applies to a result, not to --model")
+    if not args.model and (args.posture is not None or args.helmet is not None):
+        raise InvalidInputError("--posture" if args.posture is not None else "--helmet",
+                                "applies to --model (a result shows its own posture and helmet)")
+    if args.html is not None:
+        check_output(args.html, "--html", "file")
+    # everything is checked before a server starts: an error leaves nothing running
+    if args.model:
+        neck = NeckModel.build(percentile=args.percentile, sex=args.sex, helmet=args.helmet or "none")
+        angles = parse_posture(args.posture)
+        try:
+            q = neck.posture(**angles)
+        except InvalidInputError as exc:
+            raise InvalidInputError("--posture", f"{exc.field}: {exc.problem}") from exc
+
+        def draw(viewer) -> str:
+            viz.draw_model(viewer, neck, q)
+            return f"{neck!r}, posture {args.posture or 'neutral'}"
+    else:
+        ds = viz.result_file.open_result(args.result, "RESULT")
+        frames = viz.result_file.select_frames(args.frames, ds.sizes["time"], "--frames")
+        viz.result_file.model_of(ds, "RESULT")
+
+        def draw(viewer) -> str:
+            drawn = viz.draw_result_file(viewer, ds, frames)
+            return (f"{args.result}: frames {frames[0]}-{frames[-1]} of {ds.sizes['time']}, "
+                    f"{len(drawn['keys'])} animation keys; muscle colour scale 0-{drawn['colours'].muscles.full_scale_N:g} N, "
+                    f"ligaments 0-{drawn['colours'].ligaments.full_scale_N:g} N")
+    if args.html is not None:
+        recorder = viz.SceneRecorder()
+        what = draw(viz.meshcat_visualizer(recorder))
+        path = viz.view.write_html(recorder, args.html, "cspine view")
+        print(f"{what}\nwrote {path} ({path.stat().st_size / 1e6:.1f} MB, opens offline)")
+        if args.open:
+            webbrowser.open(path.resolve().as_uri(), new=2)
+        return 0
+    with viz.LiveViewer() as live:
+        what = draw(live.visualizer)
+        print(f"{what}\nmeshcat viewer at {live.url} (Ctrl-C stops it)", flush=True)
+        if args.open:
+            webbrowser.open(live.url, new=2)
+        live.wait()
+    print("viewer stopped", flush=True)
+    return 0
+
+
+def _view_parser(sub) -> None:
+    p = sub.add_parser("view", help="the neck in the browser: a result animated, or the model in a posture",
+                       description="Show a trial's result (RESULT.nc, from cspine run or batch) animated over time, "
+                                   "muscle and ligament elements coloured by force with a legend, bone-on-bone force "
+                                   "arrows at every level, soft and unsolved frames marked; or, with --model, the "
+                                   "model in a posture (bones, every muscle and ligament element, the centres of "
+                                   "rotation, the helmet's mass).  Starts a meshcat server and prints its URL, or "
+                                   "with --html writes one self-contained HTML file that opens with no server and "
+                                   "no network.",
+                       epilog="Exit status: 0 shown or written (the server runs until Ctrl-C, which stops it); 2 bad "
+                              "input (not a result file, a frame outside the trial, a posture beyond the joint "
+                              "limits), nothing started or written.")
+    p.add_argument("result", metavar="RESULT.nc", nargs="?", help="a result file (cspine run --out DIR: DIR/result.nc)")
+    p.add_argument("--model", action="store_true", help="show the model instead of a result")
+    p.add_argument("--posture", metavar="ANGLE=DEG,...", help="with --model: head-thorax angles in degrees, e.g. "
+                                                             "flexion=45,axial_rotation=30 (split over the levels by "
+                                                             "Table 3.2; default neutral)")
+    p.add_argument("--helmet", choices=HELMETS, help="with --model: Table 5.1's conditions (default none)")
+    p.add_argument("--percentile", type=float, default=50.0, help="with --model: stature percentile (default 50)")
+    p.add_argument("--sex", default="male", choices=SEXES, help="with --model: default male")
+    p.add_argument("--frames", metavar="N|START:STOP[:STEP]", help="the result's frames to show (from 0; default all, "
+                                                                   "decimated to at most 120 animation keys)")
+    p.add_argument("--html", metavar="FILE", help="write an offline HTML file instead of starting a server")
+    p.add_argument("--open", action="store_true", help="open the viewer (or the HTML file) in the web browser")
+    p.set_defaults(func=_view)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cspine", description="cspine-pin: loads inside the neck, "
                      "skull to T1, from head-thorax motion and EMG.")
@@ -467,6 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     _demo_parser(sub)
     _run_parser(sub)
     _batch_parser(sub)
+    _view_parser(sub)
     p = sub.add_parser("bench", help="time the per-frame pipeline against the thesis's method",
                        description="Time run_trial on the default model with a synthetic slow head movement and "
                                    "normalised EMG on the ten thesis channels (emg_assisted, undriven muscles at "

@@ -79,3 +79,9 @@ class SceneRecorder:
                 "window.cspine_ready = true;\n</script>\n"
                 "<style>body {margin: 0;} #meshcat-pane {width: 100vw; height: 100vh; overflow: hidden;}</style>\n"
                 "</body>\n</html>\n")
+
+
+def meshcat_visualizer(window) -> "meshcat.Visualizer":
+    """A meshcat Visualizer drawing into ``window`` (a :class:`SceneRecorder`)."""
+    import meshcat
+    return meshcat.Visualizer(window=window)
