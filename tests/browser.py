@@ -7,10 +7,12 @@ waits for a JavaScript condition, evaluates expressions in it and takes screensh
 from __future__ import annotations
 
 import base64
+import fcntl
 import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -27,6 +29,12 @@ def chromium_path() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
+def _above_nine(fd: int) -> int:
+    high = fcntl.fcntl(fd, fcntl.F_DUPFD, 10)
+    os.close(fd)
+    return high
+
+
 class Browser:
     """One headless Chromium with one page of ``width`` × ``height`` CSS pixels."""
 
@@ -34,14 +42,20 @@ class Browser:
         path = chromium_path()
         if path is None:
             raise RuntimeError("chromium is not installed (apt-get install chromium)")
-        self.profile = tempfile.TemporaryDirectory(prefix="cspine-chromium-")
+        self.profile = tempfile.TemporaryDirectory(prefix="cspine-chromium-", ignore_cleanup_errors=True)
         to_browser_r, self._to_browser = os.pipe()
         self._from_browser, from_browser_w = os.pipe()
-        # the DevTools pipe is fds 3 (commands in) and 4 (replies out) of the browser
+        # the browser's ends above 9, so that moving them to 3 and 4 cannot clobber one another
+        to_browser_r, from_browser_w = (_above_nine(fd) for fd in (to_browser_r, from_browser_w))
+
+        def devtools_pipe() -> None:          # in the child: the DevTools pipe is fds 3 (in) and 4 (out)
+            os.dup2(to_browser_r, 3)
+            os.dup2(from_browser_w, 4)
+
         self.process = subprocess.Popen(
-            ["sh", "-c", f'exec "$0" "$@" 3<&{to_browser_r} 4>&{from_browser_w}', path, *FLAGS,
-             f"--user-data-dir={self.profile.name}", f"--window-size={width},{height}", "about:blank"],
-            pass_fds=(to_browser_r, from_browser_w), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [path, *FLAGS, f"--user-data-dir={self.profile.name}", f"--window-size={width},{height}", "about:blank"],
+            preexec_fn=devtools_pipe, pass_fds=(3, 4), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True)            # its own process group: its helper processes end with it
         os.close(to_browser_r)
         os.close(from_browser_w)
         self._buffer = b""
@@ -100,8 +114,10 @@ class Browser:
         return np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
 
     def close(self) -> None:
-        if self.process.poll() is None:
-            self.process.kill()
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)      # the group this browser leads, nothing else
+        except ProcessLookupError:
+            pass
         self.process.wait()
         for fd in (self._to_browser, self._from_browser):
             os.close(fd)
