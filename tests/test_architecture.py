@@ -35,13 +35,16 @@ def copy_of_the_package(tmp_path_factory) -> Path:
 def test_the_layers_contract_is_kept():
     out = lint(ROOT)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "1 kept, 0 broken" in out.stdout
+    assert "2 kept, 0 broken" in out.stdout
 
 
 @pytest.mark.parametrize("module, upward", [
     ("model/_upward.py", "from cspine_pin.anatomy.paths import PathSet"),
     ("solve/_upward.py", "from ..pipeline import run_trial"),
     ("anatomy/_upward.py", "import cspine_pin.emg.processing"),
+    # the viewer (issue 17): nothing below it imports it, nor any study but the demo
+    ("solve/_upward.py", "from cspine_pin.viz import export_result_html"),
+    ("study/_upward.py", "import cspine_pin.viz.scene"),
 ])
 def test_an_upward_import_breaks_the_contract(copy_of_the_package, module, upward):
     added = copy_of_the_package / "cspine_pin" / module

@@ -42,6 +42,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
+import xarray as xr
 from distributed import as_completed
 from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
@@ -54,6 +55,9 @@ from ..names import HELMETS, LEVELS
 from .batch import TRIALS_DIR, check_workers, local_client, run_batch
 from .batch_outputs import locked, remove_temporary
 from .synthetic import SyntheticSubject, write
+from .. import viz
+from ..anatomy.anatomy import Anatomy
+from ..model.neck import NeckModel
 
 #: The thesis's protocol (§4.2.1) and the subset of ``--quick``.
 FULL_POSTURES: tuple[str, ...] = ("neutral", "lat20", "ext30", "flex45", "rot45", "rot45ext30", "rot45flex45")
@@ -95,6 +99,8 @@ class DemoResult:
     #: the synthetic subject's own compression by level (N) in the neutral posture without a helmet:
     #: its known solution held still (``SyntheticSubject.hold_loads_N``), what the analysis should recover
     truth_neutral_N: dict[str, float] = dataclasses.field(default_factory=dict)
+    #: the offline viewer files of a few trials (DIR/viewer/<posture>_<helmet>.html)
+    viewers: list[Path] = dataclasses.field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -365,11 +371,55 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, workers: int | None = 
     write_atomically(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False, float_format="%.2f"))
     levels = LEVELS
     figs = _figures(summary, levels, out / "figures", beyond)
+    figs.append(_gain_figure(out, manifest, postures))
+    viewers = _viewer_files(out, manifest, log)
     result = DemoResult(out, summary, findings(summary, levels, exclude=beyond), figs, list(batch.failed),
                         list(batch.unsolved), time.perf_counter() - started, beyond,
                         {p: describe_shortfall(subject.hold_shortfall_Nm(p), levels) for p in beyond},
-                        dict(zip(levels, subject.hold_loads_N("neutral")[0][:, 0].tolist())))
+                        dict(zip(levels, subject.hold_loads_N("neutral")[0][:, 0].tolist())), viewers)
     return result
+
+
+# --- the viewer files and the muscle-gain figure (issue 17) -----------------------------------------
+#: trials the demo writes a viewer file for, when it ran them: (posture, helmet), repetition 1
+VIEWER_TRIALS: tuple[tuple[str, str], ...] = (("neutral", "none"), ("flex45", "hNVG"), ("rot45", "hNVG"))
+VIEWER_DIR = "viewer"
+GAIN_FIGURE = "muscle_gain_by_posture.png"
+
+
+def _finished_trials(out: Path, manifest: Path):
+    """The manifest's rows whose result.nc the batch wrote, with that path."""
+    rows = pd.read_csv(manifest)
+    rows["result"] = [out / "batch" / TRIALS_DIR / t / "result.nc" for t in rows["trial"]]
+    return rows[[p.is_file() for p in rows["result"]]]
+
+
+def _viewer_files(out: Path, manifest: Path, log: Callable[[str], None]) -> list[Path]:
+    """``DIR/viewer/<posture>_<helmet>.html`` for the trials of :data:`VIEWER_TRIALS` that ran."""
+    rows = _finished_trials(out, manifest)
+    written = []
+    for posture, helmet in VIEWER_TRIALS:
+        pick = rows[(rows["posture"] == posture) & (rows["helmet"] == helmet) & (rows["repetition"] == 1)]
+        if pick.empty:
+            continue
+        path = out / VIEWER_DIR / f"{posture}_{helmet}.html"
+        viz.export_result_html(pick["result"].iloc[0], path)
+        written.append(path)
+    if written:
+        log(f"viewer files: {', '.join(str(p) for p in written)}")
+    return written
+
+
+def _gain_figure(out: Path, manifest: Path, postures: Sequence[str]) -> Path:
+    """Figures 4.1-4.7's counterpart: median muscle gains by posture, no helmet, with the 0.5-1.5 margin."""
+    rows = _finished_trials(out, manifest)
+    rows = rows[rows["helmet"] == "none"]
+    trials = []
+    for row in rows.itertuples():
+        with xr.open_dataset(row.result) as ds:
+            trials.append((row.posture, ds[["gain", "status"]].load(), (row.hold_start_s, row.hold_end_s)))
+    anatomy = Anatomy(NeckModel.build())
+    return viz.gain_figure(viz.muscle_gains(trials, anatomy), out / "figures" / GAIN_FIGURE, postures)
 
 
 def describe_shortfall(shortfall_Nm: np.ndarray, levels: Sequence[str]) -> str:
@@ -416,6 +466,8 @@ def report(result: DemoResult) -> str:
     lines.append("")
     lines.append(f"summary: {result.out_dir / 'summary.csv'}; per-trial NetCDF: {result.out_dir / 'batch' / 'trials'}")
     lines.append("figures: " + ", ".join(str(p) for p in result.figures))
+    if result.viewers:
+        lines.append("viewer (offline HTML, open in a browser): " + ", ".join(str(p) for p in result.viewers))
     lines.append(f"{len(result.summary['trial'].unique())} trials in {result.seconds:.0f} s")
     return "\n".join(lines)
 

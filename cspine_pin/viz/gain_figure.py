@@ -3,7 +3,7 @@
 §4.3.1: a fascicle's (element's) gain is its median over the trial's hold; a muscle's gain is the
 mean over its elements; the figures show, per posture without a helmet, each muscle's mean ±
 standard error over the trials (here the repetitions and the two sides), against the margin 0.5-1.5
-outside which a gain is flagged.
+outside which a gain is flagged (orange bars).
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from ..files import write_atomically
 
 #: the thesis's performance margin of a muscle gain (§4.3.1)
 GAIN_MARGIN = (0.5, 1.5)
+#: top of the gain axis (the thesis's figures show gains "even exceeding 3.0")
+GAIN_AXIS_TOP = 4.0
 
 
 def muscle_gains(trials: Iterable[tuple[str, xr.Dataset, tuple[float, float] | None]], anatomy: Anatomy) -> pd.DataFrame:
@@ -61,6 +63,11 @@ def gain_figure(gains: pd.DataFrame, path: str | Path, postures: Sequence[str]) 
         ax.errorbar(x, mean.values, yerr=se.fillna(0.0).values, fmt="none", ecolor="k", elinewidth=0.8, capsize=2)
         for bound in GAIN_MARGIN:
             ax.axhline(bound, color="red", linestyle=":", linewidth=1.2)
+        # the axis stops at GAIN_AXIS_TOP so that the margin stays readable; taller bars say their value
+        ax.set_ylim(0.0, GAIN_AXIS_TOP)
+        for xi, value in zip(x, mean.values):
+            if np.isfinite(value) and value > GAIN_AXIS_TOP:
+                ax.text(xi, GAIN_AXIS_TOP * 0.97, f"{value:.1f}", ha="center", va="top", fontsize=6, rotation=90)
         ax.set_ylabel("gain")
         ax.set_title(f"{posture}, no helmet: median gain per muscle (mean ± SE over trials and sides); "
                      f"margin {GAIN_MARGIN[0]:g}-{GAIN_MARGIN[1]:g} dotted", fontsize=9, loc="left")
