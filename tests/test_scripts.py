@@ -57,3 +57,8 @@ def test_bench_storage_smoke(capsys, tmp_path):
                                                   "--json"], capsys))
     assert out["frames"] == 120 and out["within_precision"] and 0 < out["ratio"] < 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_viewer_smoke(capsys):
+    out = json.loads(run_script("bench_viewer", ["--hold", "0.2", "--repeat", "1", "--json"], capsys))
+    assert out["frames"] > 100 and 1 < out["keys"] <= 121 and out["best_s"] > 0 and out["MB"] > 1

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -28,12 +27,6 @@ from cspine_pin.viz.colour import ColourScale
 from browser import Browser, chromium_path
 from viz_support import short_result
 
-if chromium_path() is None:
-    if os.environ.get("CI") or os.environ.get("CSPINE_CI"):
-        pytest.fail("chromium is not installed: the browser tests need it (apt-get install chromium)",
-                    pytrace=False)
-    pytest.skip("chromium is not installed (apt-get install chromium)", allow_module_level=True)
-
 WIDTH, HEIGHT = 1000, 800
 SCENE = "viewer.scene_tree.find(['meshcat', 'cspine', {}])"
 COUNTS = ("[" + ", ".join(f"Object.keys({SCENE.format(repr(k))}.children).length"
@@ -49,6 +42,11 @@ def result():
 
 @pytest.fixture(scope="module")
 def browser():
+    if chromium_path() is None:
+        if os.environ.get("CI") or os.environ.get("CSPINE_CI"):
+            pytest.fail("chromium is not installed: the browser tests need it (apt-get install chromium)",
+                        pytrace=False)
+        pytest.skip("chromium is not installed (apt-get install chromium)")
     with Browser(WIDTH, HEIGHT) as b:
         yield b
 

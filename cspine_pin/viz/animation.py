@@ -98,7 +98,7 @@ def draw_result(scene: NeckScene, ds: xr.Dataset, frames: np.ndarray, max_keys: 
     q = ds["q"].values.astype(float)
     t0, t1 = float(time[frames[0]]), float(time[frames[-1]])
     label = (f"t = {t0:.2f} s" if len(frames) == 1 else
-             f"{ds.attrs.get('trial', '')}: {t0:.2f}-{t1:.2f} s, {len(keys)} keys (animation time 0 = {t0:.2f} s)")
+             f"{ds.attrs.get('trial', '')}: {t0:.2f}-{t1:.2f} s, {len(keys)} keys")
     legend = result_legend(colours.muscles, colours.ligaments, MM_PER_N, label)
     at = scene.draw(q[keys[0]], colours.muscle_rgb[0], colours.ligament_rgb[0], legend)
     placements = scene.placements(q[keys]) if len(keys) > 1 else at
