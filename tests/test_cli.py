@@ -192,6 +192,7 @@ def test_run_normalises_raw_emg_by_the_mve_files(tmp_path, capsys):
 
 HELP_WORDS = {"urdf": (), "info": (), "run": (), "bench": (), "batch": ("--scheduler", "Exit status"),
               "demo": ("--quick", "--out", "summary.csv")}
+HELP_WORDS["view"] = ("--model", "--html", "--frames", "Exit status")          # issue 17
 
 
 def test_the_help_covers_every_command():

@@ -15,7 +15,7 @@
 Decimation: the animation has at most :data:`MAX_KEYS` keys, evenly spaced over the frames shown
 (every ``ceil(frames / MAX_KEYS)``-th, the last one kept), between which the viewer interpolates
 (positions linearly, rotations by slerp, colours linearly); the status labels keep every change.
-A key costs about 100 kB in the HTML file (1,403 tube segments, 638 colours), so a 60-s trial at
+A key costs about 115 kB in the HTML file (1,403 tube segments, 638 colours), so a 60-s trial at
 100 Hz makes the same ~17 MB file as the demo's 21-s trials, and the browser updates ~5,000 tracks per
 frame however long the trial.  ``--frames START:STOP:STEP`` picks the frames shown (or one frame).
 """
