@@ -19,3 +19,10 @@ def build(percentile: float = 50.0, sex: str = "male", helmet: str = "none") -> 
 @pytest.fixture(scope="session")
 def neck() -> NeckModel:
     return build()
+
+
+@pytest.fixture(scope="session")
+def viz_result():
+    """A short flex45 result with soft and failed frames marked, for the viewer's tests (issue 17)."""
+    from viz_support import short_result
+    return short_result()

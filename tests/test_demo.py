@@ -41,7 +41,12 @@ def test_the_quick_demo_writes_its_outputs(demo):
         np.testing.assert_allclose(row.loc[LEVELS].values, hold.sel(level=LEVELS).values, atol=0.01)
         ds.close()
     assert [p.name for p in demo.figures] == ["compression_by_level.png", "ap_shear_by_level.png", "c5_c6_by_helmet.png",
-                                              "c5_c6_ap_shear_by_helmet.png", "c5_c6_ml_shear_by_helmet.png"]
+                                              "c5_c6_ap_shear_by_helmet.png", "c5_c6_ml_shear_by_helmet.png",
+                                              "muscle_gain_by_posture.png"]          # Figures 4.1-4.7 (issue 17)
+    # issue 17: the offline viewer of the representative trials that ran, and where they are printed
+    assert [p.name for p in demo.viewers] == ["neutral_none.html", "flex45_hNVG.html"]
+    assert all(p.parent == out / "viewer" and "window.cspine_ready = true" in p.read_text() for p in demo.viewers)
+    assert str(demo.viewers[-1]) in report(demo)
     for p in demo.figures:
         assert drawn_pixels(p) > 1000, p.name
     # the data a user would bring: C3D files, their MVE trials and a manifest

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cspine_pin.cli import main
 from cspine_pin.exceptions import InvalidInputError
 from cspine_pin.viz import ColourScale, SceneRecorder, export_model_html, export_result_html
 from cspine_pin.viz.animation import MAX_KEYS, key_frames
@@ -16,12 +16,12 @@ from cspine_pin.viz.colour import STOPS, UNKNOWN_RGB, nice_ceiling
 from cspine_pin.viz.result_file import open_result, select_frames
 from cspine_pin.viz.scene import ROOT
 
-from viz_support import FAILED_FRAMES, SOFT_FRAMES, animation_clips, html_commands, short_result
+from viz_support import FAILED_FRAMES, SOFT_FRAMES, animation_clips, html_commands
 
 
 @pytest.fixture(scope="module")
-def result():
-    return short_result()
+def result(viz_result):
+    return viz_result
 
 
 @pytest.fixture(scope="module")
@@ -128,8 +128,6 @@ def test_model_export(tmp_path, neck):
     assert sum(c["type"] == "set_object" and c["path"].startswith(f"{ROOT}/muscles/") for c in commands) == 220
 
 
-def _cspine(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cspine_pin.cli", *args], capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.parametrize("args, field", [
@@ -139,17 +137,19 @@ def _cspine(*args: str) -> subprocess.CompletedProcess:
     (["view", "--model", "--posture", "tilt=5"], "--posture"),
     (["view", "{result}", "--frames", "9999"], "--frames"),                # server mode: nothing started
 ])
-def test_bad_input_is_one_line_naming_the_field(tmp_path, result, args, field):
+def test_bad_input_is_one_line_naming_the_field(tmp_path, result, args, field, capsys):
     notes = tmp_path / "notes.nc"
     notes.write_text("not a result")
     path = tmp_path / "result.nc"
     result.to_netcdf(path)
     out = tmp_path / "out.html"
-    proc = _cspine(*[a.format(notes=notes, result=path, out=out) for a in args])
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"cspine view: error: {field}:"), proc.stderr
-    assert not out.exists() and "meshcat viewer at" not in proc.stdout
+    assert main([a.format(notes=notes, result=path, out=out) for a in args]) == 2
+    printed = capsys.readouterr()
+    lines = printed.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"cspine view: error: {field}:"), printed.err
+    # checked before anything starts: no server (its URL never printed, no meshcat process of ours)
+    assert not out.exists() and "meshcat viewer at" not in printed.out
+    assert not [c for c in child_commands() if "meshcat" in " ".join(c)]
 
 
 def test_recorder_keeps_the_last_object_and_its_properties():
@@ -163,3 +163,18 @@ def test_recorder_keeps_the_last_object_and_its_properties():
     assert len(recorder.commands()) == 1
     vis["a"].delete()
     assert recorder.commands() == []
+
+
+def child_commands() -> list[list[str]]:
+    """The command lines of this process's children (from /proc: no psutil needed)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == os.getpid():
+                out.append((entry / "cmdline").read_bytes().decode(errors="replace").split("\0"))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out

@@ -25,7 +25,6 @@ from cspine_pin.viz import export_result_html
 from cspine_pin.viz.colour import ColourScale
 
 from browser import Browser, chromium_path
-from viz_support import short_result
 
 WIDTH, HEIGHT = 1000, 800
 SCENE = "viewer.scene_tree.find(['meshcat', 'cspine', {}])"
@@ -36,8 +35,8 @@ BONES_ARE_MESHES = (f"Object.values({SCENE.format(repr('visuals'))}.children)"
 
 
 @pytest.fixture(scope="module")
-def result():
-    return short_result()
+def result(viz_result):
+    return viz_result
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 from ..names import LEVELS
 from .colour import ColourScale, rgb_to_int
 from .legend import result_legend, status_label
-from .scene import CAMERA_PATH, ROOT, NeckScene, Placements, _translation
+from .scene import CAMERA_PATH, ROOT, NeckScene, Placements, translation
 from .three import SetAnimationJson, SetObjectJson, Track, arrow_mesh, basic_material, segment_placements, triangle_mesh
 
 #: the arrows' length per newton of bone-on-bone force (m per N: 0.1 mm per N, 10 N per mm)
@@ -129,7 +129,7 @@ def _place_arrows(scene: NeckScene, at: Placements, arrows: np.ndarray, k: int) 
         path = f"{ROOT}/loads/{level}"
         finite = bool(np.all(np.isfinite(vector)))
         position, quaternion, scale = segment_placements(np.zeros(3), np.nan_to_num(vector))
-        transform = _translation(frame[:3, 3])
+        transform = translation(frame[:3, 3])
         transform[:3, :3] = Rotation.from_quat(quaternion).as_matrix() * scale[None, :]
         scene.viewer[path].set_transform(transform)
         scene.viewer[path].set_property("visible", finite)

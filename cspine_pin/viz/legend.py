@@ -6,8 +6,10 @@ import io
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from .colour import STOPS, ColourScale
+from .scene import CENTRE_RGB, HELMET_RGB, LIGAMENT_RGB, MUSCLE_RGB
 
 TEXT_RGB = (0.92, 0.92, 0.92)
 
@@ -46,7 +48,6 @@ def result_legend(muscles: ColourScale, ligaments: ColourScale, mm_per_N: float,
 
 def model_legend(title: str) -> bytes:
     """What the model view shows, in its colours."""
-    from .scene import CENTRE_RGB, HELMET_RGB, LIGAMENT_RGB, MUSCLE_RGB
     fig = Figure(figsize=(3.0, 1.4))
     fig.text(0.03, 0.95, title, color=TEXT_RGB, fontsize=9, va="top")
     for k, (rgb, text) in enumerate(((MUSCLE_RGB, "muscle elements"), (LIGAMENT_RGB, "ligament elements"),
@@ -57,8 +58,7 @@ def model_legend(title: str) -> bytes:
     return _png(fig)
 
 
-def _swatch(fig: Figure, rgb, y: float):
-    from matplotlib.patches import Rectangle
+def _swatch(fig: Figure, rgb, y: float) -> Rectangle:
     return Rectangle((0.03, y - 0.05), 0.08, 0.1, transform=fig.transFigure, color=rgb)
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import importlib.resources
 
+import meshcat
 import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
 
@@ -81,7 +82,6 @@ class SceneRecorder:
                 "</body>\n</html>\n")
 
 
-def meshcat_visualizer(window) -> "meshcat.Visualizer":
+def meshcat_visualizer(window: SceneRecorder) -> meshcat.Visualizer:
     """A meshcat Visualizer drawing into ``window`` (a :class:`SceneRecorder`)."""
-    import meshcat
     return meshcat.Visualizer(window=window)

@@ -30,6 +30,7 @@ import meshcat
 import numpy as np
 import pinocchio as pin
 import trimesh
+from PIL import Image
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..anatomy.anatomy import Anatomy
@@ -164,11 +165,11 @@ class NeckScene:
         for level, frame in zip(LEVELS, at.levels[0]):
             self.send(SetObjectJson(sphere(level, CENTRE_RADIUS_M, rgb_to_int(CENTRE_RGB), np.zeros(3)),
                                     f"{ROOT}/centres/{level}"))
-            self.viewer[f"{ROOT}/centres/{level}"].set_transform(_translation(frame[:3, 3]))
+            self.viewer[f"{ROOT}/centres/{level}"].set_transform(translation(frame[:3, 3]))
         if at.helmet is not None:
             self.send(SetObjectJson(sphere("helmet", HELMET_RADIUS_M, rgb_to_int(HELMET_RGB), np.zeros(3)),
                                     f"{ROOT}/helmet"))
-            self.viewer[f"{ROOT}/helmet"].set_transform(_translation(at.helmet[0]))
+            self.viewer[f"{ROOT}/helmet"].set_transform(translation(at.helmet[0]))
         self._stage(at)
         if legend_png is not None:
             self.hud_image("legend", legend_png, anchor=(-1.0, -1.0))
@@ -181,7 +182,6 @@ class NeckScene:
                   aspect: float | None = None) -> str:
         """A PNG on a plane fixed to the camera, its corner at ``anchor`` (−1..1 of the view's half
         height in x and y; the width taken for a square view, so it stays inside any wider one)."""
-        from PIL import Image                               # a dependency of matplotlib and meshcat
         width_px, height_px = Image.open(io.BytesIO(png)).size
         half = LEGEND_DISTANCE_M * np.tan(np.radians(CAMERA_FOV_DEG) / 2)
         height = 2 * half * height_fraction
@@ -189,7 +189,7 @@ class NeckScene:
         x = anchor[0] * half + (width / 2 if anchor[0] < 0 else -width / 2) * 1.02
         y = anchor[1] * half + (height / 2 if anchor[1] < 0 else -height / 2) * 1.02
         path = f"{CAMERA_PATH}/{name}"
-        self.send(SetObjectJson(image_plane(name, png, width, height, _translation([x, y, -LEGEND_DISTANCE_M])), path))
+        self.send(SetObjectJson(image_plane(name, png, width, height, translation([x, y, -LEGEND_DISTANCE_M])), path))
         return path
 
     def _stage(self, at: Placements) -> None:
@@ -204,7 +204,7 @@ class NeckScene:
         distance = radius / (0.5 * np.tan(np.radians(CAMERA_FOV_DEG) / 2))
         offset = distance * CAMERA_FROM / np.linalg.norm(CAMERA_FROM)
         # OrbitControls look at the world origin: the neck is moved there, not the camera's target
-        self.viewer[ROOT].set_transform(_translation(-centre))
+        self.viewer[ROOT].set_transform(translation(-centre))
         # the camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there
         self.viewer[CAMERA_PATH].set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
         self.viewer[CAMERA_PATH].set_property("fov", CAMERA_FOV_DEG)
@@ -214,7 +214,8 @@ class NeckScene:
         self.viewer["/Background"].set_property("bottom_color", list(BACKGROUND_RGB))
 
 
-def _translation(p) -> np.ndarray:
+def translation(p) -> np.ndarray:
+    """The 4 × 4 transform moving by ``p`` (m)."""
     out = np.eye(4)
     out[:3, 3] = p
     return out

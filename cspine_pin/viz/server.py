@@ -27,9 +27,9 @@ class LiveViewer:
     def url(self) -> str:
         return self.visualizer.url()
 
-    def wait(self, on_stop=None) -> None:
+    def wait(self) -> None:
         """Block until Ctrl-C or SIGTERM (either stops the viewer), or the server exits by itself."""
-        previous = signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+        previous = signal.signal(signal.SIGTERM, _interrupt)
         try:
             while self.process.poll() is None:
                 time.sleep(0.2)
@@ -51,3 +51,8 @@ class LiveViewer:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def _interrupt(signum, frame) -> None:
+    """SIGTERM handled as Ctrl-C, so that the server is stopped on the way out."""
+    raise KeyboardInterrupt

@@ -42,7 +42,8 @@ def draw_model(viewer: meshcat.Visualizer, neck: NeckModel, q: np.ndarray | None
 
 def draw_result_file(viewer: meshcat.Visualizer, result, frames: str | Sequence[int] | None = None,
                      max_keys: int = MAX_KEYS, field: str = "RESULT") -> dict:
-    """A result (TrialResult, dataset or result.nc) animated over ``frames`` (see ``select_frames``)."""
+    """A result (TrialResult, dataset or result.nc) animated over ``frames`` (see ``select_frames``);
+    returns the ``scene``, the ``dataset`` and what :func:`~cspine_pin.viz.animation.draw_result` drew."""
     ds = _dataset(result, field)
     chosen = _frames(frames, ds.sizes["time"])
     neck = model_of(ds, field)
@@ -51,7 +52,7 @@ def draw_result_file(viewer: meshcat.Visualizer, result, frames: str | Sequence[
             list(ds["ligament_element"].values) != list(anatomy.ligaments.element_names):
         raise InvalidInputError(field, "its muscle or ligament elements are not this version's model's")
     scene = NeckScene(viewer, neck, anatomy)
-    return {"scene": scene, **draw_result(scene, ds, chosen, max_keys)}
+    return {"scene": scene, "dataset": ds, **draw_result(scene, ds, chosen, max_keys)}
 
 
 def _frames(frames, n_frames: int) -> np.ndarray:
@@ -77,7 +78,7 @@ def export_result_html(result, path: str | Path, frames: str | Sequence[int] | N
     check_output(path, "html", "file")
     recorder = SceneRecorder()
     drawn = draw_result_file(meshcat.Visualizer(window=recorder), result, frames, max_keys)
-    title = f"cspine view: {drawn['scene'].neck.helmet} {getattr(result, 'name', '')}".strip()
+    title = f"cspine view: {drawn['dataset'].attrs.get('trial', '')}".strip()
     return {**drawn, "path": write_html(recorder, path, title)}
 
 
