@@ -33,7 +33,6 @@ from .study.batch import check_workers, run_batch
 from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
 from .study.demo import report, run_demo
 from .study.strength import EXERTIONS, strength_table
-from . import viz
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (files.write_atomically)."""
@@ -434,7 +433,8 @@ def _demo_parser(sub) -> None:
                                    "write its trials as C3D files with a manifest (DIR/data), run them through "
                                    "cspine batch on Dask (DIR/batch: per-trial NetCDF), write DIR/summary.csv "
                                    "(trial, posture, helmet, level, compression_N, ap_shear_N, ml_shear_N: medians "
-                                   "over each hold) and DIR/figures, print C5-C6 compression by helmet and posture "
+                                   "over each hold), DIR/figures and DIR/viewer (offline viewer files of a few trials), print "
+                                   "C5-C6 compression by helmet and posture "
                                    "and check the thesis's qualitative findings on it.",
                        epilog="Exit status: 0 every trial analysed with every frame solved (a finding the numbers "
                               "do not show is printed as NOT MET); 1 some trials failed or have frames not solved; "
@@ -469,6 +469,8 @@ def parse_posture(text: str | None) -> dict[str, float]:
 
 
 def _view(args: argparse.Namespace) -> int:
+    # imported when used: the viewer imports meshcat, whose import makes ZeroMQ contexts and their threads
+    from . import viz
     if (args.result is None) == (not args.model):
         raise InvalidInputError("RESULT", "give a result file (RESULT.nc) or --model, not both" if args.model
                                 else "give a result file (RESULT.nc) or --model")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -178,3 +180,11 @@ def child_commands() -> list[list[str]]:
         except (OSError, IndexError, ValueError):
             continue
     return out
+
+
+def test_the_package_does_not_import_the_viewer():
+    """meshcat's import makes ZeroMQ contexts and threads: not in every process (batch worker) that
+    imports cspine_pin or its command line, only where the viewer is used."""
+    code = "import sys, cspine_pin, cspine_pin.cli; print(sorted(m for m in sys.modules if m.startswith(('meshcat', 'zmq', 'cspine_pin.viz'))))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -12,7 +12,9 @@ One command shows the tool working before a user brings their own data:
 3. ``DIR/summary.csv``: the median compression and shears of every trial's hold, by level
    (columns trial, posture, helmet, level, compression_N, ap_shear_N, ml_shear_N);
    ``DIR/figures/``: compression and AP shear by level, and C5-C6 compression and shears by
-   helmet and posture (the demo's counterparts of the thesis's Figures 5.1-5.6);
+   helmet and posture (the demo's counterparts of the thesis's Figures 5.1-5.6), and the median muscle
+   gain per muscle and posture against the 0.5-1.5 margin (Figures 4.1-4.7); ``DIR/viewer/``: the
+   offline viewer (:mod:`cspine_pin.viz`) of a few representative trials, ``<posture>_<helmet>.html``;
 4. the thesis's qualitative findings checked on these numbers (chapter 4-5): compression rises
    from C0-C1 to C4-C5 and then levels off; 45° flexion about doubles it; at C5-C6 the helmet and
    the NVG raise it over no helmet and the counterweight does not bring it back down.
@@ -55,7 +57,6 @@ from ..names import HELMETS, LEVELS
 from .batch import TRIALS_DIR, check_workers, local_client, run_batch
 from .batch_outputs import locked, remove_temporary
 from .synthetic import SyntheticSubject, write
-from .. import viz
 from ..anatomy.anatomy import Anatomy
 from ..model.neck import NeckModel
 
@@ -396,6 +397,7 @@ def _finished_trials(out: Path, manifest: Path):
 
 def _viewer_files(out: Path, manifest: Path, log: Callable[[str], None]) -> list[Path]:
     """``DIR/viewer/<posture>_<helmet>.html`` for the trials of :data:`VIEWER_TRIALS` that ran."""
+    from .. import viz                   # see _gain_figure
     rows = _finished_trials(out, manifest)
     written = []
     for posture, helmet in VIEWER_TRIALS:
@@ -412,6 +414,9 @@ def _viewer_files(out: Path, manifest: Path, log: Callable[[str], None]) -> list
 
 def _gain_figure(out: Path, manifest: Path, postures: Sequence[str]) -> Path:
     """Figures 4.1-4.7's counterpart: median muscle gains by posture, no helmet, with the 0.5-1.5 margin."""
+    # imported here, not with the module: the viewer imports meshcat, whose import makes ZeroMQ contexts
+    # (and their threads) in every process importing cspine_pin, the batch's workers too
+    from .. import viz
     rows = _finished_trials(out, manifest)
     rows = rows[rows["helmet"] == "none"]
     trials = []
