@@ -1,13 +1,14 @@
 """Measure: the offline viewer file of the demo's flex45 trial, its export time and size.
 
-    python scripts/bench_viewer.py [--result RESULT.nc] [--hold S] [--repeat N] [--json]
+    python scripts/bench_viewer.py [--result RESULT.nc] [--hold S] [--tile N --rate HZ] [--repeat N] [--json]
 
 Without ``--result``, the demo's flex45 trial is made and analysed first (the synthetic subject of
 seed 0, the NVG helmet, repetition 1, a 15-s hold: 1,050 frames at 50 Hz, what ``cspine demo`` runs),
 then ``cspine_pin.viz.export_result_html`` writes it ``--repeat`` times (default 3) into a temporary
 directory: the wall time of each export (reading nothing: the result in memory; the model, the
 anatomy, the kinematics of the keys, the colours and the HTML written) and the file's size.
-The README's viewer figures come from this script.
+``--tile 6000 --rate 100`` repeats the result along time to N frames at HZ (a 60-s trial at 100 Hz,
+for the decimation's figures).  The README's viewer figures come from this script.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
+import xarray as xr
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -32,6 +36,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--result", help="a result.nc to export instead of the demo's flex45 trial")
     parser.add_argument("--hold", type=float, default=15.0, help="hold of the made trial, s (default 15, the demo's)")
+    parser.add_argument("--tile", type=int, help="repeat the result along time to this many frames")
+    parser.add_argument("--rate", type=float, default=100.0, help="frame rate of the tiled result, Hz (default 100)")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -40,6 +46,11 @@ def main() -> None:
     else:
         st = SyntheticSubject(seed=0).trial("flex45", helmet="hNVG", repetition=1, hold_s=args.hold)
         result = run_trial(NeckModel.build(helmet="hNVG"), st.trial)
+    if args.tile:
+        ds = getattr(result, "dataset", result)
+        copies = -(-args.tile // ds.sizes["time"])
+        tiled = xr.concat([ds] * copies, dim="time", data_vars="all").isel(time=slice(0, args.tile))
+        result = tiled.assign_coords(time=np.arange(args.tile) / args.rate)
     frames = getattr(result, "dataset", result).sizes["time"]
     seconds, sizes, keys = [], [], 0
     with tempfile.TemporaryDirectory() as tmp:
