@@ -26,3 +26,10 @@ def neck_evaluator(neck):
     """A NeckEvaluator of the default model (its anatomy built once)."""
     from cspine_pin.pipeline import NeckEvaluator
     return NeckEvaluator(neck)
+
+
+@pytest.fixture(scope="session")
+def viz_result():
+    """A short flex45 result with soft and failed frames marked, for the viewer's tests (issue 17)."""
+    from viz_support import short_result
+    return short_result()

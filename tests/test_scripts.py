@@ -80,3 +80,8 @@ def test_mvc_validation_smoke():
     (row,) = out["rows"]
     assert row["exertion"] == "extension" and row["solved_fraction"] == 1.0 and row["compression_N"] > row["mvc_N"]
     assert out["flexor_specific_tension_N_cm2"] is None and 1.0 < out["specific_tension_N_cm2"] < 200.0
+
+
+def test_bench_viewer_smoke(capsys):
+    out = json.loads(run_script("bench_viewer", ["--hold", "0.2", "--repeat", "1", "--json"], capsys))
+    assert out["frames"] > 100 and 1 < out["keys"] <= 121 and out["best_s"] > 0 and out["MB"] > 1
