@@ -85,3 +85,9 @@ def test_mvc_validation_smoke():
 def test_bench_viewer_smoke(capsys):
     out = json.loads(run_script("bench_viewer", ["--hold", "0.2", "--repeat", "1", "--json"], capsys))
     assert out["frames"] > 100 and 1 < out["keys"] <= 121 and out["best_s"] > 0 and out["MB"] > 1
+
+
+def test_fit_passive_smoke(capsys):
+    (row,) = json.loads(run_script("fit_passive", ["--levels", "C7-T1", "--max-evaluations", "2", "--json"], capsys))
+    assert row["levels"] == ["C7-T1"] and row["targets"] == 12 and row["within_after"] <= row["targets"]
+    assert set(row["parameters"]) >= {"disc C7-T1 B_flexion", "disc C7-T1 B_axial"}
