@@ -328,7 +328,7 @@ def _opensim_options(p: argparse.ArgumentParser) -> None:
 
 
 def _write_sto(result, out: Path) -> None:
-    for name in ("joint_loads.sto", "muscle_forces.sto"):
+    for name in result.STO_FILES:
         remove_stale_temporaries(out / name)
     written = result.to_sto(out)
     print(f"wrote {' and '.join(str(p) for p in written)}")
@@ -482,10 +482,9 @@ def _batch(args: argparse.Namespace) -> int:
 
     options = {"soft": args.soft}
     tension = _tension(args)
-    if args.specific_tension is not None:
-        options["specific_tension"] = tension["specific_tension_N_cm2"]
-    options["flexor_specific_tension"] = tension["flexor_specific_tension_N_cm2"]
-    options["sto"] = args.sto
+    # the batch's defaults; a manifest row's specific_tension columns override them
+    options.update(specific_tension=tension["specific_tension_N_cm2"],
+                   flexor_specific_tension=tension["flexor_specific_tension_N_cm2"], sto=args.sto)
     result = run_batch(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
                        solver=args.solver, undriven=undriven, undriven_value=undriven_value, exact=args.exact,
                        force=args.force, progress=sys.stderr.isatty(), on_start=started, **options)

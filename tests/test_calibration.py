@@ -10,6 +10,7 @@ from cspine_pin import NeckModel
 from cspine_pin.anatomy import Anatomy
 from cspine_pin.cli import main
 from cspine_pin.exceptions import ConvergenceError, InvalidInputError
+from cspine_pin.pipeline import NeckEvaluator
 from cspine_pin.study.strength import calibrate_strength, isometric_strength, mvc_force
 from cspine_pin.study.synthetic import CoContraction, SyntheticSubject
 
@@ -59,8 +60,10 @@ def test_the_fit_is_the_least_squares_minimum_and_says_where_one_value_cannot_fi
     assert err.min() < 0 < err.max()                    # the optimum straddles the measurements
     cost = lambda e: float(np.sum(e ** 2))              # noqa: E731
     for sigma in (cal.specific_tension_N_cm2 - 1.0, cal.specific_tension_N_cm2 + 1.0):
-        other = calibrate_strength(NeckModel.build(specific_tension_N_cm2=sigma), trials)
-        shifted = np.array([isometric_strength(NeckModel.build(specific_tension_N_cm2=sigma), e).load
+        model = NeckModel.build(specific_tension_N_cm2=sigma)
+        other_ev = NeckEvaluator(model)
+        other = calibrate_strength(model, trials, evaluator=other_ev)
+        shifted = np.array([isometric_strength(model, e, evaluator=other_ev).load
                             for e in EXERTIONS]) / np.array([f.peak_N for f in cal.forces]) - 1.0
         assert cost(shifted) > cost(err)
         assert other.specific_tension_N_cm2 == pytest.approx(cal.specific_tension_N_cm2, rel=1e-3)

@@ -102,12 +102,12 @@ class RunSettings:
             rule, value = spec.undriven or "constant", spec.undriven_value
         else:
             rule, value = self.undriven, self.undriven_value
-        tension = next(t for t in (spec.specific_tension, self.specific_tension, DEFAULT_SPECIFIC_TENSION_N_CM2)
-                       if t is not None)
-        flexors = spec.flexor_specific_tension if spec.flexor_specific_tension is not None else \
-            self.flexor_specific_tension
+        def first(*values: float | None) -> float | None:
+            return next((v for v in values if v is not None), None)
         return {"solver": spec.solver or self.solver, "undriven": rule, "undriven_value": value,
-                "specific_tension": float(tension), "flexor_specific_tension": flexors}
+                "specific_tension": float(first(spec.specific_tension, self.specific_tension,
+                                                DEFAULT_SPECIFIC_TENSION_N_CM2)),
+                "flexor_specific_tension": first(spec.flexor_specific_tension, self.flexor_specific_tension)}
 
 
 _SUBJECTS: collections.OrderedDict[tuple, tuple[NeckModel, Anatomy]] = collections.OrderedDict()
