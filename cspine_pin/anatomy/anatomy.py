@@ -1,7 +1,9 @@
 """The anatomical dataset on a NeckModel: muscle and ligament elements as paths, and the discs.
 
 Reads ``models/anatomy/`` (format in ``models/anatomy/FORMAT.md``): landmarks (segments.yaml,
-landmarks.yaml), muscles.yaml (left side, mirrored to the right), ligaments.yaml and discs.yaml.
+landmarks.yaml), muscles.yaml (left side, mirrored to the right), ligaments.yaml and discs.yaml,
+and passive_calibration.yaml (issue 16: the ligament slack lengths and the disc coefficients
+fitted by scripts/calibrate_passive.py to the in-vitro ranges of motion, Tables 2.14-2.16).
 Every point is scaled with its segment's eq 3.1 factors and becomes a Pinocchio frame of the
 anatomy's own copy of the model (the NeckModel stays untouched).  Elements are stored as arrays
 (struct of arrays), muscles first, then ligaments, so one :class:`~cspine_pin.anatomy.paths.PathSet`
@@ -32,6 +34,15 @@ from .tissues import DiscLaw, HillParameters, LigamentLaw, active_force_length
 SEGMENT_JOINT = {"T1": "universe", **{seg: f"{lvl.replace('-', '_')}_axial_rotation"
                                       for lvl, seg in LEVEL_CHILD.items()}}
 SEGMENT_ORDER = {seg: i for i, seg in enumerate(SEGMENTS)}   # T1 = 0 ... skull = 8
+#: The passive-tissue calibration (scripts/calibrate_passive.py) in models/anatomy/.
+CALIBRATION_FILE = "passive_calibration.yaml"
+#: Which passive tissues an Anatomy takes: the calibration (default) or the thesis's (eq 3.12's
+#: slack 1.05 × neutral length, Table 3.4's discs at every level).
+PASSIVE_TISSUES: tuple[str, ...] = ("calibrated", "thesis")
+#: The thesis's ligament slack length over the neutral length (section 3.2.1).
+THESIS_SLACK_FACTOR = 1.05
+#: Eq 3.13's directions, as discs.yaml and the calibration name them.
+DISC_DIRECTIONS: tuple[str, ...] = ("flexion", "extension", "lateral_bending", "axial_rotation")
 #: Eq 3.12's factors where the data give none.
 UNIT_FACTORS: Mapping[str, float] = FrozenDict(a_force=1.0, a_disp=1.0)
 
@@ -160,12 +171,19 @@ class Anatomy:
         paths: one PathSet over all elements (muscles then ligaments): a description, shared;
             evaluate it in a workspace of your own (``paths.create_data()``).
         rest_length_m: neutral lengths of all elements (muscle rest length, ligament ℓ/1.05).
-        discs: DiscLaw; disc_levels: the levels with a disc; disc_index: their rotary q indices.
+        discs: DiscLaw (eq 3.13); disc_levels: the levels it acts at, the discs' (C2-C3 ... C7-T1) and,
+            calibrated, the upper-cervical articulations' (C0-C1, C1-C2: the same law for their joints);
+            disc_index: their rotary q indices.
         hill: Hill parameters (Table 3.6), σ_max the NeckModel's unless given.
+        passive: "calibrated" (the default: passive_calibration.yaml's slack lengths and discs) or
+            "thesis" (slack 1.05 × neutral length, Table 3.4 at every level).
     """
 
-    def __init__(self, neck: NeckModel, hill: HillParameters | None = None) -> None:
+    def __init__(self, neck: NeckModel, hill: HillParameters | None = None, passive: str = "calibrated") -> None:
+        if passive not in PASSIVE_TISSUES:
+            raise ModelBuildError(f"passive must be one of {', '.join(PASSIVE_TISSUES)}, got {passive!r}")
         self.neck = neck
+        self.passive = passive
         # σ_max is the subject's (NeckModel.specific_tension_N_cm2) unless explicit Hill parameters say otherwise
         self.hill = hill if hill is not None else HillParameters(sigma_max_N_cm2=neck.specific_tension_N_cm2)
         self.model = pin.Model(neck.model)
@@ -187,9 +205,18 @@ class Anatomy:
             raise ModelBuildError(f"element {bad} has a neutral length under 0.1 mm")
         n_muscle = self.muscles.n_elements
         lig = self.ligaments.law
+        calibration = load_yaml(CALIBRATION_FILE) if passive == "calibrated" else None
+        factor = np.full(self.ligaments.n_elements, THESIS_SLACK_FACTOR)
+        if calibration is not None:
+            slack = calibration.get("slack_factor", {})
+            for i, (name, level) in enumerate(zip(self.ligaments.names, self.ligaments.levels)):
+                key = f"{name}@{level}"
+                if key not in slack:
+                    raise ModelBuildError(f"{CALIBRATION_FILE}: slack_factor has no entry {key!r}")
+                factor[self.ligaments.element_ligament == i] = float(slack[key])
         self.ligaments = dataclasses.replace(
-            self.ligaments, law=dataclasses.replace(lig, slack_length_m=1.05 * self.rest_length_m[n_muscle:]))
-        self._load_discs()
+            self.ligaments, law=dataclasses.replace(lig, slack_length_m=factor * self.rest_length_m[n_muscle:]))
+        self._load_discs(calibration)
 
     # --- loading ---------------------------------------------------------------------------
     def _load_muscles(self, point, paths, names) -> MuscleTable:
@@ -263,15 +290,26 @@ class Anatomy:
                           np.array(ad, float), np.array(n, float), np.zeros(len(k)))
         return LigamentTable(tuple(l_names), tuple(l_levels), tuple(e_names), np.array(e_lig, dtype=int), law)
 
-    def _load_discs(self) -> None:
+    def _load_discs(self, calibration: Mapping[str, Any] | None) -> None:
         d = load_yaml("discs.yaml")
         self.disc_levels = tuple(d["levels"])
         nd = len(self.disc_levels)
-        a, b = d["A_per_deg"], d["B_Nm"]
-        ones = np.ones(nd)
-        self.discs = DiscLaw(a["flexion"] * ones, a["extension"] * ones, a["lateral_bending"] * ones,
-                             a["axial_rotation"] * ones, b["flexion"] * ones, b["extension"] * ones,
-                             b["lateral_bending"] * ones, b["axial_rotation"] * ones)
+        a = {k: np.full(nd, float(d["A_per_deg"][k])) for k in DISC_DIRECTIONS}
+        b = {k: np.full(nd, float(d["B_Nm"][k])) for k in DISC_DIRECTIONS}
+        if calibration is not None:
+            for i, level in enumerate(self.disc_levels):
+                entry = calibration.get("discs", {}).get(level)
+                if entry is None:
+                    raise ModelBuildError(f"{CALIBRATION_FILE}: discs has no level {level!r}")
+                for k in DISC_DIRECTIONS:
+                    a[k][i], b[k][i] = float(entry["A_per_deg"][k]), float(entry["B_Nm"][k])
+            # the upper-cervical articulations, which have no disc, in the same law (eq 3.13)
+            extra = calibration.get("articulations", {})
+            self.disc_levels += tuple(extra)
+            for k in DISC_DIRECTIONS:
+                a[k] = np.r_[a[k], [float(extra[lvl]["A_per_deg"][k]) for lvl in extra]]
+                b[k] = np.r_[b[k], [float(extra[lvl]["B_Nm"][k]) for lvl in extra]]
+        self.discs = DiscLaw(*(a[k] for k in DISC_DIRECTIONS), *(b[k] for k in DISC_DIRECTIONS))
         rows = [LEVELS.index(lvl) for lvl in self.disc_levels]
         self.disc_index = self.neck.rotational_index[rows]          # (discs, 3)
 
