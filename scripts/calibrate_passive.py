@@ -16,10 +16,21 @@ parameters, with their bounds and why:
   almost complete subluxation" (Schwarz et al. 2000), so they may stay slack until the C1 facet has
   slid its own length over C2's: 18.0 mm (Table 2.9, C1 inferior facet, Francis 1955), f up to
   √(1 + (18 mm / ℓ_neutral)²) element by element, taken as one factor per entry at the entry's mean.
+  The anterior and posterior atlanto-axial membranes (AAAM, PAAM) span the same joint and get the
+  same bound: C1-C2 rotation is checked by the alar ligaments (Dvorak and Panjabi 1987; cutting one
+  alar ligament adds about 30 % to the opposite rotation, Dvorak et al. 1988), and with the
+  membranes held to 1.30 the fit leaves C1-C2 at 25° a side under 1.5 N·m against Panjabi et al.'s
+  (1988) 38.9°, the membranes carrying 2.5 of the moment at 30°.
 * **disc stiffness** per disc level (C2-C3 ... C7-T1) and direction (flexion, extension, lateral
   bending, axial rotation), eq 3.13's B × e^β with β in [-ln 10, ln 10] and A × e^α with α in
   [-ln 2, ln 2]: Table 3.4 is one fit to de Jager et al. (1996) applied to every level, which the
   in-vitro studies of single levels (Tables 2.14-2.16) sharpen level by level.
+* **the direction split** where a study gives it: Tables 2.14's ranges are flexion + extension, and
+  nothing in them says how a level divides them.  Panjabi et al. (1988), under the same 1.5 N·m,
+  give C0-C1 flexion 3.5° and extension 21.0°, and C1-C2 11.5° and 10.9° (their abstract, Proc. SPIE
+  1030, 1989; the sums are Table 2.14's 24.5° and 22.4°).  Four targets more, each with its
+  total's SD (1.4°, 1.6°), fitted but not counted in the 128: without them the fit may put the
+  C0-C1 range in flexion, where the joint barely moves, and hold the head stiffly in extension.
 * a weak prior (weight 0.1 per unit of ln f / ln 1.05 and of β, α) keeps a parameter no target
   identifies at the thesis's value.
 
@@ -65,6 +76,7 @@ STEP_DEG = 0.25
 GRID_DEG = np.arange(0.0, 90.0 + 1e-9, STEP_DEG)
 SLACK_BOUNDS = (1.00, 1.30)
 C1C2_FACET_MM = 18.0          # Table 2.9, C1 inferior facet height (Francis 1955)
+C1C2_LAX = ("CL", "AAAM", "PAAM")   # the capsules and the two atlanto-axial membranes (module docstring)
 ARTICULATION_LEVELS = ("C0-C1", "C1-C2")
 ARTICULATION_B_NM = (0.0, 5.0)
 ARTICULATION_A_PER_DEG = (0.01, 0.5)
@@ -72,6 +84,10 @@ ARTICULATION_START = (0.01, 0.1)
 DISC_B_LOG = np.log(10.0)
 DISC_A_LOG = np.log(2.0)
 PRIOR_WEIGHT = 0.1
+#: (level, direction, one-sided range °, SD °) under 1.5 N·m: Panjabi et al. 1988 (module docstring).
+DIRECTION_SPLIT = (("C0-C1", "flexion", 3.5, 1.4), ("C0-C1", "extension", 21.0, 1.4),
+                   ("C1-C2", "flexion", 11.5, 1.6), ("C1-C2", "extension", 10.9, 1.6))
+SPLIT_MOMENT_NM = 1.5
 # The disc law's direction (eq 3.13) that each of the passive module's directions loads.
 DISC_OF = {"flexion": "flexion", "extension": "extension", "lateral_left": "lateral_bending",
            "lateral_right": "lateral_bending", "rotation_left": "axial_rotation", "rotation_right": "axial_rotation"}
@@ -142,7 +158,7 @@ class PassiveFit:
         lo = np.full(self.n_entries, SLACK_BOUNDS[0])
         hi = np.full(self.n_entries, SLACK_BOUNDS[1])
         for i, (name, lvl) in enumerate(zip(lig.names, lig.levels)):
-            if name == "CL" and lvl == "C1-C2":
+            if lvl == "C1-C2" and name in C1C2_LAX:
                 mean_mm = 1e3 * float(np.mean(self.neutral_m[self.element_entry == i]))
                 hi[i] = float(np.sqrt(1.0 + (C1C2_FACET_MM / mean_mm) ** 2))
         nd = 2 * len(DISC_DIRECTIONS) * self.n_discs
@@ -234,18 +250,28 @@ class PassiveFit:
     def z(self, x: np.ndarray) -> np.ndarray:
         return np.array([(r - t.rom_deg) / t.sd_deg for r, t in zip(self.roms_deg(x), self.targets)])
 
+    def split_z(self, x: np.ndarray) -> np.ndarray:
+        out = []
+        for level, direction, rom, sd in DIRECTION_SPLIT:
+            m = np.maximum.accumulate(self.moment_Nm(x, level, direction))
+            angle = float(np.interp(SPLIT_MOMENT_NM, m, GRID_DEG)) if m[-1] >= SPLIT_MOMENT_NM else GRID_DEG[-1]
+            out.append((angle - rom) / sd)
+        return np.array(out)
+
     def residuals(self, x: np.ndarray) -> np.ndarray:
         scale = np.r_[np.full(self.n_entries, np.log(THESIS_SLACK_FACTOR)), np.ones(len(x) - self.n_entries)]
         prior = PRIOR_WEIGHT * (x - self.x_thesis) / scale
         prior[-self.n_springs + 1::2] = 0.0                 # an articulation's A means nothing without its B
-        return np.concatenate([self.z(x), prior])
+        return np.concatenate([self.z(x), self.split_z(x), prior])
 
     def sparsity(self) -> lil_matrix:
         """Which parameter can move which residual: a target's level's crossing entries and disc."""
-        s = lil_matrix((len(self.targets) + len(self.x_thesis), len(self.x_thesis)), dtype=int)
-        for i, t in enumerate(self.targets):
-            for direction in MOTIONS[t.motion]:
-                c = self.curves[(t.level, direction)]
+        n_t = len(self.targets) + len(DIRECTION_SPLIT)
+        s = lil_matrix((n_t + len(self.x_thesis), len(self.x_thesis)), dtype=int)
+        rows = [(t.level, MOTIONS[t.motion]) for t in self.targets] + [(lvl, (d,)) for lvl, d, _, _ in DIRECTION_SPLIT]
+        for i, (level, directions) in enumerate(rows):
+            for direction in directions:
+                c = self.curves[(level, direction)]
                 for entry in np.unique(self.element_entry[c.elements]):
                     s[i, entry] = 1
                 if c.disc is not None:
@@ -253,7 +279,7 @@ class PassiveFit:
                     for j in range(2 * len(DISC_DIRECTIONS)):
                         s[i, base + j] = 1
         for j in range(len(self.x_thesis)):
-            s[len(self.targets) + j, j] = 1
+            s[n_t + j, j] = 1
         return s
 
     def fit(self, max_evaluations: int) -> least_squares:
@@ -329,7 +355,10 @@ def report_of(fit: PassiveFit, x: np.ndarray) -> dict:
         mine = [r for r in rows if r["level"] == lvl]
         by_level[lvl] = {"targets": len(mine), "within": sum(r["within"] for r in mine),
                          "within_thesis": int(sum(abs(v) <= 2 for v, t in zip(z0, fit.targets) if t.level == lvl))}
-    return {"targets": len(rows), "within_thesis": int(np.sum(np.abs(z0) <= 2.0)), "within": int(np.sum(np.abs(z) <= 2.0)),
+    split = [{"level": lvl, "direction": d, "rom_deg": rom, "sd_deg": sd, "z_thesis": round(float(a), 2),
+              "z": round(float(b), 2)} for (lvl, d, rom, sd), a, b in zip(DIRECTION_SPLIT, fit.split_z(fit.x_thesis),
+                                                                          fit.split_z(x))]
+    return {"split": split, "targets": len(rows), "within_thesis": int(np.sum(np.abs(z0) <= 2.0)), "within": int(np.sum(np.abs(z) <= 2.0)),
             "by_level": by_level, "rows": rows}
 
 
@@ -379,6 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         if not r["within"]:
             print(f"  out: {r['study']:28s} {r['level']} {r['motion']:18s} {r['rom_deg']:5.1f} ± {r['sd_deg']:4.1f}"
                   f"  model {r['model_rom_deg']:5.1f}  z {r['z']:+.1f}")
+    for r in report["split"]:
+        print(f"  split (Panjabi et al. 1988): {r['level']} {r['direction']:9s} {r['rom_deg']:4.1f}°: "
+              f"z {r['z_thesis']:+.1f} -> {r['z']:+.1f}")
     for option, r in report.get("centres", {}).items():
         print(f"  upper-cervical centres {option}: {r['within']} within, cost {r['cost']:.1f}")
     if "written" in report:

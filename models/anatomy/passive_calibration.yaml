@@ -2,144 +2,143 @@
 # ranges of motion of Tables 2.14-2.16, one least-squares problem over every target with an SD.
 # Edit the script, not this file.  cspine_pin.anatomy.Anatomy applies it unless passive='thesis'.
 # Targets within mean ± 2 SD: 34 of 128 with the thesis's values,
-# 118 of 128 with these.
+# 119 of 128 with these.
 # slack_factor: ligament slack length / its neutral length (the thesis: 1.05 for all, eq 3.12);
 # discs: eq 3.13's A (1/deg) and B (N·m) per level and direction (the thesis: Table 3.4 at every level);
 # articulations: the same law at C0-C1 and C1-C2, which have no disc: the passive resistance of their
 # joints (condyles, lateral atlanto-axial facets) lumped as de Jager et al. (1996) lump every level's.
-# upper-cervical centres thesis (one point in C1): 118 of 128 within, least-squares cost 234.3
-# upper-cervical centres anatomical (dens, condyles): 118 of 128 within, least-squares cost 289.4
+# upper-cervical centres thesis (one point in C1): 119 of 128 within, least-squares cost 128.7
 source: scripts/calibrate_passive.py fit to thesis Tables 2.14-2.16 (in-vitro ROM);
   bounds in its docstring
 upper_cervical_centres: thesis
 slack_factor:
-  ALL@C2-C3: 1.03075
+  ALL@C2-C3: 1.04072
   PLL@C2-C3: 1.0
-  LF@C2-C3: 1.05638
+  LF@C2-C3: 1.0571
   CL@C2-C3: 1.15853
   ISL@C2-C3: 1.0
-  ALL@C3-C4: 1.04906
-  PLL@C3-C4: 1.04984
-  LF@C3-C4: 1.05466
-  CL@C3-C4: 1.00009
-  ISL@C3-C4: 1.09849
-  ALL@C4-C5: 1.04654
+  ALL@C3-C4: 1.04586
+  PLL@C3-C4: 1.04991
+  LF@C3-C4: 1.05596
+  CL@C3-C4: 1.00046
+  ISL@C3-C4: 1.11318
+  ALL@C4-C5: 1.02917
   PLL@C4-C5: 1.05
-  LF@C4-C5: 1.0523
-  CL@C4-C5: 1.08579
-  ISL@C4-C5: 1.04698
-  ALL@C5-C6: 1.05065
-  PLL@C5-C6: 1.01035
-  LF@C5-C6: 1.03495
-  CL@C5-C6: 1.00003
-  ISL@C5-C6: 1.08764
-  ALL@C6-C7: 1.0491
-  PLL@C6-C7: 1.01295
-  LF@C6-C7: 1.03609
-  CL@C6-C7: 1.00001
-  ISL@C6-C7: 1.10064
-  ALL@C7-T1: 1.04961
-  PLL@C7-T1: 1.00026
-  LF@C7-T1: 1.07678
-  CL@C7-T1: 1.0008
+  LF@C4-C5: 1.05174
+  CL@C4-C5: 1.08298
+  ISL@C4-C5: 1.08093
+  ALL@C5-C6: 1.05053
+  PLL@C5-C6: 1.01125
+  LF@C5-C6: 1.03676
+  CL@C5-C6: 1.00012
+  ISL@C5-C6: 1.08582
+  ALL@C6-C7: 1.04544
+  PLL@C6-C7: 1.0513
+  LF@C6-C7: 1.02102
+  CL@C6-C7: 1.00002
+  ISL@C6-C7: 1.10043
+  ALL@C7-T1: 1.04724
+  PLL@C7-T1: 1.00059
+  LF@C7-T1: 1.07783
+  CL@C7-T1: 1.00302
   ISL@C7-T1: 1.00005
-  TL@C1-C2: 1.06177
-  TM@C0-C2: 1.04054
+  TL@C1-C2: 1.12968
+  TM@C0-C2: 1.07678
   alar@C0-C2: 1.3
   apical@C0-C2: 1.3
-  AAOM@C0-C1: 1.02796
-  PAOM@C0-C1: 1.20981
-  AAAM@C1-C2: 1.3
-  PAAM@C1-C2: 1.3
-  CL@C0-C1: 1.09618
+  AAOM@C0-C1: 1.3
+  PAOM@C0-C1: 1.04477
+  AAAM@C1-C2: 1.70449
+  PAAM@C1-C2: 3.88601
+  CL@C0-C1: 1.3
   CL@C1-C2: 3.0439
 discs:
   C2-C3:
     A_per_deg:
-      flexion: 0.55599
-      extension: 0.08018
-      lateral_bending: 0.43975
-      axial_rotation: 0.32479
+      flexion: 0.56201
+      extension: 0.09091
+      lateral_bending: 0.43891
+      axial_rotation: 0.3391
     B_Nm:
-      flexion: 0.00020687
-      extension: 2.6791
-      lateral_bending: 0.18212
-      axial_rotation: 1.3748
+      flexion: 0.00020478
+      extension: 2.3058
+      lateral_bending: 0.18217
+      axial_rotation: 1.2994
   C3-C4:
     A_per_deg:
-      flexion: 1.14038
-      extension: 0.21999
-      lateral_bending: 0.43997
-      axial_rotation: 0.40607
+      flexion: 1.18459
+      extension: 0.2147
+      lateral_bending: 0.43999
+      axial_rotation: 0.37395
     B_Nm:
-      flexion: 0.00022204
-      extension: 2.4577
+      flexion: 0.00022822
+      extension: 2.1181
       lateral_bending: 0.2123
-      axial_rotation: 0.2013
+      axial_rotation: 0.23429
   C4-C5:
     A_per_deg:
-      flexion: 1.17395
-      extension: 0.21853
-      lateral_bending: 0.43999
-      axial_rotation: 0.43966
+      flexion: 1.222
+      extension: 0.21998
+      lateral_bending: 0.44
+      axial_rotation: 0.42932
     B_Nm:
-      flexion: 0.00016687
-      extension: 2.308
-      lateral_bending: 0.20645
-      axial_rotation: 0.20638
+      flexion: 0.00021446
+      extension: 1.8074
+      lateral_bending: 0.20643
+      axial_rotation: 0.21362
   C5-C6:
     A_per_deg:
-      flexion: 0.96791
-      extension: 0.20273
-      lateral_bending: 0.43957
-      axial_rotation: 0.31479
+      flexion: 1.00824
+      extension: 0.19526
+      lateral_bending: 0.43887
+      axial_rotation: 0.31123
     B_Nm:
-      flexion: 0.00033235
-      extension: 2.3175
-      lateral_bending: 0.39398
-      axial_rotation: 0.38349
+      flexion: 0.00036248
+      extension: 2.2444
+      lateral_bending: 0.39511
+      axial_rotation: 0.39014
   C6-C7:
     A_per_deg:
-      flexion: 0.71957
-      extension: 0.20881
-      lateral_bending: 0.43943
-      axial_rotation: 0.12944
+      flexion: 0.86924
+      extension: 0.20849
+      lateral_bending: 0.43776
+      axial_rotation: 0.14342
     B_Nm:
-      flexion: 0.00020216
-      extension: 2.1734
-      lateral_bending: 0.45583
-      axial_rotation: 2.2561
+      flexion: 0.00020085
+      extension: 2.1919
+      lateral_bending: 0.45868
+      axial_rotation: 2.0077
   C7-T1:
     A_per_deg:
-      flexion: 0.65693
-      extension: 0.18666
-      lateral_bending: 0.43961
-      axial_rotation: 0.12493
+      flexion: 0.68004
+      extension: 0.19135
+      lateral_bending: 0.43878
+      axial_rotation: 0.14516
     B_Nm:
-      flexion: 0.00021326
-      extension: 2.2631
-      lateral_bending: 0.38479
-      axial_rotation: 1.2408
+      flexion: 0.00021186
+      extension: 2.2132
+      lateral_bending: 0.38643
+      axial_rotation: 1.0531
 articulations:
   C0-C1:
     A_per_deg:
-      flexion: 0.01295
-      extension: 0.01355
-      lateral_bending: 0.47744
-      axial_rotation: 0.11465
+      flexion: 0.49999
+      extension: 0.01106
+      lateral_bending: 0.39238
+      axial_rotation: 0.1579
     B_Nm:
-      flexion: 0.0017503
-      extension: 1.3158e-06
-      lateral_bending: 0.10936
-      axial_rotation: 0.96206
+      flexion: 0.0065023
+      extension: 8.9984e-14
+      lateral_bending: 0.19907
+      axial_rotation: 0.67503
   C1-C2:
     A_per_deg:
-      flexion: 0.40428
-      extension: 0.10012
-      lateral_bending: 0.43189
-      axial_rotation: 0.01036
+      flexion: 0.20547
+      extension: 0.25833
+      lateral_bending: 0.27696
+      axial_rotation: 0.01159
     B_Nm:
-      flexion: 0.13611
-      extension: 0.26881
-      lateral_bending: 0.12586
-      axial_rotation: 5.6861e-14
+      flexion: 0.16144
+      extension: 0.10001
+      lateral_bending: 0.35076
+      axial_rotation: 7.1084e-12
