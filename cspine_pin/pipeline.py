@@ -111,6 +111,8 @@ class NeckEvaluator:
         self.ligament_slice = a.ligament_slice()
         self.rest_length_m = a.rest_length_m[self.muscle_slice]
         self.f_max = a.muscles.element_f_max_N
+        passive = a.muscles.element_passive
+        self.passive_mask = np.ones(len(self.f_max)) if passive is None else passive.astype(float)
         self.path_data = a.paths.create_data()
 
     def element_activation(self, muscles: Sequence[str], sides: Sequence[str], activation: np.ndarray) -> np.ndarray:
@@ -169,6 +171,7 @@ class NeckEvaluator:
         if self.use_muscles and self.n_muscle:
             act, pas = muscle_force_N(activation, length[:, self.muscle_slice], vel[:, self.muscle_slice],
                                       self.rest_length_m, self.f_max, a.hill)
+            pas = pas * self.passive_mask          # the hyoid muscles have none (anatomy.NO_PASSIVE_GROUPS)
             A = -jacobian(self.muscle_slice, self.rot).transpose(0, 2, 1)
             P = jacobian(self.muscle_slice, self.trans)
         else:

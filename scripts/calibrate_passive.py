@@ -88,6 +88,15 @@ PRIOR_WEIGHT = 0.1
 DIRECTION_SPLIT = (("C0-C1", "flexion", 3.5, 1.4), ("C0-C1", "extension", 21.0, 1.4),
                    ("C1-C2", "flexion", 11.5, 1.6), ("C1-C2", "extension", 10.9, 1.6))
 SPLIT_MOMENT_NM = 1.5
+#: The split targets each --split fits: Panjabi et al.'s, an even one (Table 3.2's partition gives a
+#: level the same share of head flexion as of extension, so tissues that split unevenly hold one of
+#: the two postures with moments the partition never meant), or none.
+SPLITS = {
+    "panjabi": DIRECTION_SPLIT,
+    "symmetric": tuple((lvl, d, 0.5 * sum(r for l2, _, r, _ in DIRECTION_SPLIT if l2 == lvl), sd)
+                       for lvl, d, _, sd in DIRECTION_SPLIT),
+    "none": (),
+}
 # The disc law's direction (eq 3.13) that each of the passive module's directions loads.
 DISC_OF = {"flexion": "flexion", "extension": "extension", "lateral_left": "lateral_bending",
            "lateral_right": "lateral_bending", "rotation_left": "axial_rotation", "rotation_right": "axial_rotation"}
@@ -141,8 +150,13 @@ class PassiveFit:
     t(θ) = (I - R(θ)) (c' - c), the moment taken along the combined motion.
     """
 
-    def __init__(self, anat: Anatomy, centre_offsets_m: dict[str, np.ndarray] | None = None) -> None:
+    def __init__(self, anat: Anatomy, centre_offsets_m: dict[str, np.ndarray] | None = None,
+                 split: str = "symmetric") -> None:
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {', '.join(SPLITS)}")
         self.anat = anat
+        self.split = split
+        self.split_targets = SPLITS[split]
         self.offsets = dict(centre_offsets_m or {})
         lig = anat.ligaments
         self.law0 = lig.law
@@ -250,9 +264,9 @@ class PassiveFit:
     def z(self, x: np.ndarray) -> np.ndarray:
         return np.array([(r - t.rom_deg) / t.sd_deg for r, t in zip(self.roms_deg(x), self.targets)])
 
-    def split_z(self, x: np.ndarray) -> np.ndarray:
+    def split_z(self, x: np.ndarray, targets=DIRECTION_SPLIT) -> np.ndarray:
         out = []
-        for level, direction, rom, sd in DIRECTION_SPLIT:
+        for level, direction, rom, sd in targets:
             m = np.maximum.accumulate(self.moment_Nm(x, level, direction))
             angle = float(np.interp(SPLIT_MOMENT_NM, m, GRID_DEG)) if m[-1] >= SPLIT_MOMENT_NM else GRID_DEG[-1]
             out.append((angle - rom) / sd)
@@ -262,13 +276,14 @@ class PassiveFit:
         scale = np.r_[np.full(self.n_entries, np.log(THESIS_SLACK_FACTOR)), np.ones(len(x) - self.n_entries)]
         prior = PRIOR_WEIGHT * (x - self.x_thesis) / scale
         prior[-self.n_springs + 1::2] = 0.0                 # an articulation's A means nothing without its B
-        return np.concatenate([self.z(x), self.split_z(x), prior])
+        return np.concatenate([self.z(x), self.split_z(x, self.split_targets), prior])
 
     def sparsity(self) -> lil_matrix:
         """Which parameter can move which residual: a target's level's crossing entries and disc."""
-        n_t = len(self.targets) + len(DIRECTION_SPLIT)
+        n_t = len(self.targets) + len(self.split_targets)
         s = lil_matrix((n_t + len(self.x_thesis), len(self.x_thesis)), dtype=int)
-        rows = [(t.level, MOTIONS[t.motion]) for t in self.targets] + [(lvl, (d,)) for lvl, d, _, _ in DIRECTION_SPLIT]
+        rows = [(t.level, MOTIONS[t.motion]) for t in self.targets]
+        rows += [(lvl, (d,)) for lvl, d, _, _ in self.split_targets]
         for i, (level, directions) in enumerate(rows):
             for direction in directions:
                 c = self.curves[(level, direction)]
@@ -368,11 +383,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--thesis", action="store_true", help="report the thesis's values, write nothing")
     parser.add_argument("--max-evaluations", type=int, default=400)
     parser.add_argument("--out", type=Path, default=ROOT / "models" / "anatomy" / CALIBRATION_FILE)
+    parser.add_argument("--split", choices=tuple(SPLITS), default="symmetric",
+                        help="the C0-C1 and C1-C2 flexion/extension split fitted (default symmetric; module docstring);"
+                             " Panjabi et al. 1988's is reported either way")
     parser.add_argument("--compare-centres", action="store_true",
                         help="also fit with the anatomical upper-cervical centres and report both (about 3 min more)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    fit = PassiveFit(Anatomy(NeckModel.build(), passive="thesis"))
+    fit = PassiveFit(Anatomy(NeckModel.build(), passive="thesis"), split=args.split)
     if args.thesis:
         x = fit.x_thesis
     elif args.check:
@@ -384,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.check or args.thesis):
         report["centres"] = {"thesis (one point in C1)": {"within": report["within"], "cost": float(res.cost)}}
         if args.compare_centres:
-            other = PassiveFit(fit.anat, centre_offsets_m(fit.anat, ARTICULATION_LEVELS))
+            other = PassiveFit(fit.anat, centre_offsets_m(fit.anat, ARTICULATION_LEVELS), split=args.split)
             res2 = other.fit(args.max_evaluations)
             report["centres"]["anatomical (dens, condyles)"] = {"within": report_of(other, res2.x)["within"],
                                                               "cost": float(res2.cost)}

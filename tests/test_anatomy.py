@@ -53,7 +53,7 @@ def test_inventory(anat):
             assert (name, lvl) in present, (name, lvl)
     for name in UPPER_LIGAMENTS:
         assert name in lig.names, name
-    assert anat.disc_levels == tuple(DISC_LEVELS)
+    assert anat.disc_levels == tuple(DISC_LEVELS) + ("C0-C1", "C1-C2")   # discs, then the calibrated articulations
 
 
 def test_every_element_names_its_source():

@@ -92,13 +92,25 @@ def test_the_comparison_sums_both_directions(anat):
     assert c.within_2sd == (abs(c.model_rom_deg - 77.8) <= 3.4)
 
 
-# What issue 16's calibration must reach: 90 % of the targets with an SD within mean ± 2 SD.  Measured
-# before it: 34 of 128; C1-C2 turns 11° a side under 1.5 N·m (in vitro 39°), while the lower levels bend
-# sideways 2-4 times further than measured.
-@pytest.mark.xfail(strict=True, reason="issue 16: the passive tissues are not calibrated yet (34 of 128 targets)")
+# Issue 16's acceptance: 90 % of the targets with an SD within mean ± 2 SD.  With the thesis's tissues
+# 34 of 128 (C1-C2 turned 11° a side under 1.5 N·m, in vitro 39°; the lower levels bent sideways 2-4
+# times further than measured); calibrated (scripts/calibrate_passive.py) 119.
 def test_ninety_percent_of_the_in_vitro_targets_within_two_sd(anat):
     rows = [c for c in in_vitro_comparison(anat) if c.within_2sd is not None]
     assert sum(c.within_2sd for c in rows) >= 0.9 * len(rows)
+    thesis = [c for c in in_vitro_comparison(Anatomy(anat.neck, passive="thesis")) if c.within_2sd is not None]
+    assert sum(c.within_2sd for c in thesis) == 34
+
+
+def test_the_calibration_turns_c1_c2_as_in_vitro(anat):
+    """The C1-C2 axial rotation that held three protocol postures back: 11° a side under 1.5 N·m with the
+    thesis's tissues, now within the in-vitro spread (Panjabi et al. 1991b: 71.4 ± 9.4° in all, Ivancic
+    2013 62.9 ± 13.1°), and the C0-C1 and C1-C2 articulations resist as their springs say."""
+    left = passive_angle_deg(anat, "C1-C2", "rotation_left", 1.5)
+    assert 2 * left > 52.0
+    thesis = Anatomy(anat.neck, passive="thesis")
+    assert passive_angle_deg(thesis, "C1-C2", "rotation_left", 1.5) < 12.0
+    assert anat.disc_levels[-2:] == ("C0-C1", "C1-C2") and thesis.disc_levels == anat.disc_levels[:-2]
 
 
 def test_bad_input_is_named(anat):

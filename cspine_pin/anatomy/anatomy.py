@@ -43,6 +43,13 @@ PASSIVE_TISSUES: tuple[str, ...] = ("calibrated", "thesis")
 THESIS_SLACK_FACTOR = 1.05
 #: Eq 3.13's directions, as discs.yaml and the calibration name them.
 DISC_DIRECTIONS: tuple[str, ...] = ("flexion", "extension", "lateral_bending", "axial_rotation")
+#: Muscle groups without a passive force (issue 16 item 3).  The hyoid is fixed in C3 here (FORMAT.md),
+#: but in life it "does not articulate with any other bone", suspended by its muscles (thesis section
+#: 2.1.1): it moves to where their pulls balance.  Fixed, it makes a 45° head rotation stretch the
+#: 4-5 cm mandible-to-hyoid muscles by half their length, and their passive pull alone (4.7 N·m of
+#: axial rotation at C0-C1 with 30° of extension) is more than the other muscles can turn against.
+#: Their active force, which the thesis needed (section 4.4.4), stays.
+NO_PASSIVE_GROUPS: tuple[str, ...] = ("suprahyoid", "infrahyoid")
 #: Eq 3.12's factors where the data give none.
 UNIT_FACTORS: Mapping[str, float] = FrozenDict(a_force=1.0, a_disp=1.0)
 
@@ -116,6 +123,7 @@ class MuscleTable:
     share is pcsa_cm2 / elements.  actions: per muscle, the expected moment signs (for tests).
     specific_tension_N_cm2: per muscle, its σ_max (F_max = σ_max · PCSA); flexor: per muscle,
     whether its actions include flexion (the group a separate flexors' σ_max applies to).
+    element_passive: per element, whether it has a passive force (not in NO_PASSIVE_GROUPS).
     """
 
     names: tuple[str, ...]
@@ -130,6 +138,7 @@ class MuscleTable:
     element_levels: tuple[tuple[str, ...], ...]
     specific_tension_N_cm2: np.ndarray
     flexor: np.ndarray
+    element_passive: np.ndarray | None = None
 
     @property
     def n_elements(self) -> int:
@@ -247,9 +256,10 @@ class Anatomy:
         if self.neck.flexor_specific_tension_N_cm2 is not None:
             sigma[flexor] = self.neck.flexor_specific_tension_N_cm2
         e_muscle_arr = np.array(e_muscle, dtype=int)
+        passive = np.array([m_groups[m] not in NO_PASSIVE_GROUPS for m in e_muscle_arr])
         return MuscleTable(tuple(m_names), tuple(m_sides), np.array(m_pcsa), tuple(m_groups), tuple(m_actions),
                            tuple(e_names), e_muscle_arr, e_pcsa_arr, sigma[e_muscle_arr] * e_pcsa_arr,
-                           tuple(e_levels), sigma, flexor)
+                           tuple(e_levels), sigma, flexor, passive)
 
     def _load_ligaments(self, point, paths, names, neck: NeckModel) -> LigamentTable:
         data = load_yaml("ligaments.yaml")

@@ -2,143 +2,143 @@
 # ranges of motion of Tables 2.14-2.16, one least-squares problem over every target with an SD.
 # Edit the script, not this file.  cspine_pin.anatomy.Anatomy applies it unless passive='thesis'.
 # Targets within mean ± 2 SD: 34 of 128 with the thesis's values,
-# 119 of 128 with these.
+# 120 of 128 with these.
 # slack_factor: ligament slack length / its neutral length (the thesis: 1.05 for all, eq 3.12);
 # discs: eq 3.13's A (1/deg) and B (N·m) per level and direction (the thesis: Table 3.4 at every level);
 # articulations: the same law at C0-C1 and C1-C2, which have no disc: the passive resistance of their
 # joints (condyles, lateral atlanto-axial facets) lumped as de Jager et al. (1996) lump every level's.
-# upper-cervical centres thesis (one point in C1): 119 of 128 within, least-squares cost 128.7
+# upper-cervical centres thesis (one point in C1): 120 of 128 within, least-squares cost 95.8
 source: scripts/calibrate_passive.py fit to thesis Tables 2.14-2.16 (in-vitro ROM);
   bounds in its docstring
 upper_cervical_centres: thesis
 slack_factor:
-  ALL@C2-C3: 1.04072
+  ALL@C2-C3: 1.0407
   PLL@C2-C3: 1.0
-  LF@C2-C3: 1.0571
-  CL@C2-C3: 1.15853
-  ISL@C2-C3: 1.0
-  ALL@C3-C4: 1.04586
-  PLL@C3-C4: 1.04991
-  LF@C3-C4: 1.05596
-  CL@C3-C4: 1.00046
-  ISL@C3-C4: 1.11318
-  ALL@C4-C5: 1.02917
+  LF@C2-C3: 1.05699
+  CL@C2-C3: 1.1592
+  ISL@C2-C3: 1.00002
+  ALL@C3-C4: 1.04925
+  PLL@C3-C4: 1.0499
+  LF@C3-C4: 1.05445
+  CL@C3-C4: 1.00016
+  ISL@C3-C4: 1.10158
+  ALL@C4-C5: 1.04253
   PLL@C4-C5: 1.05
-  LF@C4-C5: 1.05174
-  CL@C4-C5: 1.08298
-  ISL@C4-C5: 1.08093
-  ALL@C5-C6: 1.05053
-  PLL@C5-C6: 1.01125
-  LF@C5-C6: 1.03676
-  CL@C5-C6: 1.00012
-  ISL@C5-C6: 1.08582
-  ALL@C6-C7: 1.04544
-  PLL@C6-C7: 1.0513
-  LF@C6-C7: 1.02102
-  CL@C6-C7: 1.00002
-  ISL@C6-C7: 1.10043
-  ALL@C7-T1: 1.04724
-  PLL@C7-T1: 1.00059
-  LF@C7-T1: 1.07783
-  CL@C7-T1: 1.00302
-  ISL@C7-T1: 1.00005
-  TL@C1-C2: 1.12968
-  TM@C0-C2: 1.07678
+  LF@C4-C5: 1.05215
+  CL@C4-C5: 1.08473
+  ISL@C4-C5: 1.0758
+  ALL@C5-C6: 1.05069
+  PLL@C5-C6: 1.01199
+  LF@C5-C6: 1.03681
+  CL@C5-C6: 1.00002
+  ISL@C5-C6: 1.08808
+  ALL@C6-C7: 1.04863
+  PLL@C6-C7: 1.05132
+  LF@C6-C7: 1.02074
+  CL@C6-C7: 1.0
+  ISL@C6-C7: 1.1006
+  ALL@C7-T1: 1.04917
+  PLL@C7-T1: 1.00014
+  LF@C7-T1: 1.07673
+  CL@C7-T1: 1.00224
+  ISL@C7-T1: 1.00001
+  TL@C1-C2: 1.12985
+  TM@C0-C2: 1.0796
   alar@C0-C2: 1.3
   apical@C0-C2: 1.3
-  AAOM@C0-C1: 1.3
-  PAOM@C0-C1: 1.04477
+  AAOM@C0-C1: 1.28679
+  PAOM@C0-C1: 1.0944
   AAAM@C1-C2: 1.70449
-  PAAM@C1-C2: 3.88601
-  CL@C0-C1: 1.3
+  PAAM@C1-C2: 3.86363
+  CL@C0-C1: 1.29993
   CL@C1-C2: 3.0439
 discs:
   C2-C3:
     A_per_deg:
-      flexion: 0.56201
-      extension: 0.09091
-      lateral_bending: 0.43891
-      axial_rotation: 0.3391
+      flexion: 0.55397
+      extension: 0.08734
+      lateral_bending: 0.43793
+      axial_rotation: 0.342
     B_Nm:
-      flexion: 0.00020478
-      extension: 2.3058
-      lateral_bending: 0.18217
-      axial_rotation: 1.2994
+      flexion: 0.00020493
+      extension: 2.4238
+      lateral_bending: 0.18552
+      axial_rotation: 1.2849
   C3-C4:
     A_per_deg:
-      flexion: 1.18459
-      extension: 0.2147
-      lateral_bending: 0.43999
-      axial_rotation: 0.37395
+      flexion: 1.12765
+      extension: 0.21901
+      lateral_bending: 0.44
+      axial_rotation: 0.38534
     B_Nm:
-      flexion: 0.00022822
-      extension: 2.1181
-      lateral_bending: 0.2123
-      axial_rotation: 0.23429
+      flexion: 0.00024929
+      extension: 2.4215
+      lateral_bending: 0.21111
+      axial_rotation: 0.22153
   C4-C5:
     A_per_deg:
-      flexion: 1.222
-      extension: 0.21998
+      flexion: 1.24476
+      extension: 0.21885
       lateral_bending: 0.44
-      axial_rotation: 0.42932
+      axial_rotation: 0.43666
     B_Nm:
-      flexion: 0.00021446
-      extension: 1.8074
-      lateral_bending: 0.20643
-      axial_rotation: 0.21362
+      flexion: 0.00018152
+      extension: 1.8227
+      lateral_bending: 0.20644
+      axial_rotation: 0.20831
   C5-C6:
     A_per_deg:
-      flexion: 1.00824
-      extension: 0.19526
-      lateral_bending: 0.43887
-      axial_rotation: 0.31123
+      flexion: 1.00978
+      extension: 0.19217
+      lateral_bending: 0.43984
+      axial_rotation: 0.31378
     B_Nm:
-      flexion: 0.00036248
-      extension: 2.2444
-      lateral_bending: 0.39511
-      axial_rotation: 0.39014
+      flexion: 0.00032997
+      extension: 2.3401
+      lateral_bending: 0.39358
+      axial_rotation: 0.38529
   C6-C7:
     A_per_deg:
-      flexion: 0.86924
-      extension: 0.20849
-      lateral_bending: 0.43776
-      axial_rotation: 0.14342
+      flexion: 0.82606
+      extension: 0.20814
+      lateral_bending: 0.43963
+      axial_rotation: 0.13686
     B_Nm:
-      flexion: 0.00020085
-      extension: 2.1919
-      lateral_bending: 0.45868
-      axial_rotation: 2.0077
+      flexion: 0.00019834
+      extension: 2.2024
+      lateral_bending: 0.45545
+      axial_rotation: 2.1183
   C7-T1:
     A_per_deg:
-      flexion: 0.68004
-      extension: 0.19135
-      lateral_bending: 0.43878
-      axial_rotation: 0.14516
+      flexion: 0.67044
+      extension: 0.19137
+      lateral_bending: 0.4399
+      axial_rotation: 0.13839
     B_Nm:
-      flexion: 0.00021186
-      extension: 2.2132
-      lateral_bending: 0.38643
-      axial_rotation: 1.0531
+      flexion: 0.00021309
+      extension: 2.1897
+      lateral_bending: 0.38467
+      axial_rotation: 1.1097
 articulations:
   C0-C1:
     A_per_deg:
-      flexion: 0.49999
-      extension: 0.01106
-      lateral_bending: 0.39238
-      axial_rotation: 0.1579
+      flexion: 0.48473
+      extension: 0.01239
+      lateral_bending: 0.4649
+      axial_rotation: 0.15845
     B_Nm:
-      flexion: 0.0065023
-      extension: 8.9984e-14
-      lateral_bending: 0.19907
-      axial_rotation: 0.67503
+      flexion: 0.0015816
+      extension: 3.1486e-12
+      lateral_bending: 0.13109
+      axial_rotation: 0.67125
   C1-C2:
     A_per_deg:
-      flexion: 0.20547
-      extension: 0.25833
-      lateral_bending: 0.27696
-      axial_rotation: 0.01159
+      flexion: 0.23016
+      extension: 0.24308
+      lateral_bending: 0.37807
+      axial_rotation: 0.01129
     B_Nm:
-      flexion: 0.16144
-      extension: 0.10001
-      lateral_bending: 0.35076
-      axial_rotation: 7.1084e-12
+      flexion: 0.12899
+      extension: 0.11138
+      lateral_bending: 0.17805
+      axial_rotation: 5.4573e-07
