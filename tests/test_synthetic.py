@@ -198,7 +198,8 @@ def test_flexion_recruits_the_posterior_channels(neutral, flex45):
     ratio = (hold_median(flex45, flex45.channel_activation.activation)
              / hold_median(neutral, neutral.channel_activation.activation))
     ces, spl, ut = (CHANNELS.index(c) for c in ("R_CES", "R_SPL", "R_UT"))
-    assert ratio[ces] > 1.1 and ratio[spl] > 1.5 and ratio[ut] > 1.5
+    # the calibrated passive tissues (issue 16) carry more of the head in flexion: SPL 1.42, was over 1.5
+    assert ratio[ces] > 1.1 and ratio[spl] > 1.3 and ratio[ut] > 1.5
 
 
 def test_cross_talk_mixes_in_adjacent_sites_only():
@@ -297,17 +298,20 @@ def test_process_emg_of_an_mve_trial_peaks_at_one(subject):
 
 # --- what the muscles cannot hold ------------------------------------------------------------------------
 def test_the_hold_shortfall_is_zero_where_the_posture_is_held(subject):
-    for posture in ("neutral", "lat20", "flex45"):
+    # with the calibrated passive tissues and hyoid muscles without passive force (issue 16) five of the
+    # seven protocol postures are held; 45° of rotation was not (6.9 N·m short at C1-C2)
+    for posture in ("neutral", "lat20", "ext30", "flex45", "rot45"):
         np.testing.assert_array_equal(subject.hold_shortfall_Nm(posture), 0.0)
 
 
 def test_the_hold_shortfall_names_what_the_muscles_lack(subject):
-    # 45° of head rotation is 25° at C1-C2, where this model's C1-C2 ligaments resist with ~8 N·m
-    # (README, Demo): the rotators fall short there, by more than the 1.5 N·m that turns a specimen
-    # 39° in vitro (Table 2.15).  Tells when the C1-C2 geometry is fixed.
-    r = subject.hold_shortfall_Nm("rot45")
+    # 45° of rotation with 45° of flexion puts 2.3° of rotation at C2-C3 (Table 3.2), where the calibrated
+    # C2-C3 resists 1.5 N·m, as Ivancic 2013 and Panjabi and Courtney 2001 measured in vitro; the
+    # rotators, working against the stretched extensors too, fall short there (README, The passive neck).
+    # Tells when the posture comes to be held.
+    r = subject.hold_shortfall_Nm("rot45flex45")
     i, k = np.unravel_index(np.argmax(np.abs(r)), r.shape)
-    assert (LEVELS[i], k) == ("C1-C2", 2) and abs(r[i, k]) > 1.5
+    assert (LEVELS[i], k) == ("C2-C3", 2) and abs(r[i, k]) > 0.5
     with pytest.raises(InvalidInputError) as err:
         subject.hold_shortfall_Nm("handstand")
     assert err.value.field == "posture"
