@@ -406,8 +406,7 @@ def main(argv: list[str] | None = None) -> int:
             res2 = other.fit(args.max_evaluations)
             report["centres"]["anatomical (dens, condyles)"] = {"within": report_of(other, res2.x)["within"],
                                                               "cost": float(res2.cost)}
-            if res2.cost < res.cost:
-                print("the anatomical centres fit better: the model's geometry should change (DESIGN.md)", file=sys.stderr)
+            # the choice is the README's (The passive neck): how much better one fits, and what else decides
     if not (args.check or args.thesis):
         text = fit.document(x, report)
         write_atomically(args.out, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))

@@ -5,7 +5,10 @@ under that study's test moment (cspine_pin.anatomy.passive) beside the study's m
 panel per motion; and every level's moment-angle curves.  Writes FIGURE (PNG) and, with --csv,
 the comparison as CSV; prints the count within ± 2 SD per motion and level.
 
-    python scripts/passive_neck.py --out docs/passive_neck.png [--csv passive_neck.csv]
+    python scripts/passive_neck.py --out docs/passive_neck.png [--csv passive_neck.csv] [--passive thesis]
+
+The calibrated tissues by default (models/anatomy/passive_calibration.yaml); --passive thesis shows the
+thesis's (slack 1.05 × neutral, Table 3.4 at every level).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from cspine_pin.anatomy import Anatomy
+from cspine_pin.anatomy.anatomy import PASSIVE_TISSUES
 from cspine_pin.anatomy.passive import MOTIONS, in_vitro_comparison, passive_moment_Nm
 from cspine_pin.files import write_atomically
 from cspine_pin.model.neck import NeckModel
@@ -74,8 +78,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="the figure (PNG)")
     parser.add_argument("--csv", type=Path, help="also write the comparison as CSV")
+    parser.add_argument("--passive", choices=PASSIVE_TISSUES, default="calibrated", help="which passive tissues")
     args = parser.parse_args()
-    anat = Anatomy(NeckModel.build())
+    anat = Anatomy(NeckModel.build(), passive=args.passive)
     frame = comparison_frame(anat)
     figure(anat, frame, args.out)
     if args.csv:

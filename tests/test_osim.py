@@ -249,6 +249,7 @@ def test_the_tissue_laws_map_exactly_but_for_opensims_clamp_of_the_passive_muscl
         state = anatomy.paths.evaluate(data, q, v)
         active, passive = muscle_force_N(activation, state.length_m[ms], state.velocity_m_s[ms],
                                          anatomy.rest_length_m[ms], f_max, anatomy.hill)
+        passive = passive * anatomy.muscles.element_passive        # none for the hyoid muscles, as the pipeline
         clamped += int(np.sum(passive > PASSIVE_CLAMP * f_max))
         passive = np.minimum(passive, PASSIVE_CLAMP * f_max)
         ligament = anatomy.ligaments.law.force_N(state.length_m[ls])

@@ -73,7 +73,6 @@ def test_passive_neck_smoke(capsys, tmp_path):
 def test_mvc_validation_smoke():
     spec = importlib.util.spec_from_file_location("mvc_validation", SCRIPTS / "mvc_validation.py")
     module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module                    # a script's dataclasses look their module up there
     spec.loader.exec_module(module)
     # the literature's values solved from §4.3.2's ratio and difference pairs
     assert module.CHOI_COMPRESSION_N["extension"] == pytest.approx(1740.0)

@@ -20,9 +20,9 @@ One command shows the tool working before a user brings their own data:
    the NVG raise it over no helmet and the counterweight does not bring it back down.
 
 Postures this model's muscles cannot hold (the synthetic subject's known solution saturates on
-part of the hold: with the reference geometry, 45° of axial rotation strains the C1-C2 ligaments
-beyond what the rotators can balance, and 30° of extension asks more of the upper-cervical
-flexors than they have) are analysed and reported like the others, but named, with where the
+part of the hold: with the calibrated passive neck, 45° of rotation combined with 45° of flexion or
+30° of extension, where the rotators fall short at C2-C3 and C0-C1; README, The passive neck)
+are analysed and reported like the others, but named, with where the
 muscles fall short (:meth:`~cspine_pin.study.synthetic.SyntheticSubject.hold_shortfall_Nm`), and left out
 of the helmet finding: their loads say nothing about the helmets.
 

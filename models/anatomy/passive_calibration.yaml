@@ -8,6 +8,7 @@
 # articulations: the same law at C0-C1 and C1-C2, which have no disc: the passive resistance of their
 # joints (condyles, lateral atlanto-axial facets) lumped as de Jager et al. (1996) lump every level's.
 # upper-cervical centres thesis (one point in C1): 120 of 128 within, least-squares cost 95.8
+# upper-cervical centres anatomical (dens, condyles): 121 of 128 within, least-squares cost 91.6
 source: scripts/calibrate_passive.py fit to thesis Tables 2.14-2.16 (in-vitro ROM);
   bounds in its docstring
 upper_cervical_centres: thesis
