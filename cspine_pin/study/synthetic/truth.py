@@ -8,7 +8,8 @@ is inverted, a = (f − F_passive) / (F_max f_L f_V) (eq 3.14-3.17).  Co-contrac
 truth still balances the moments wherever the model can: every muscle has a baseline floor, and
 the antagonists (the elements whose moment arms oppose b) a further floor proportional to the
 agonists' mean activation of a first solve; the agonists then rise to cancel them.  A frame the
-model cannot balance (its muscles saturate: 45° axial rotation at C1-C2 in this model) keeps the
+model cannot balance (its muscles saturate: 45° of rotation with 45° of flexion or 30° of extension in
+this model, README "The passive neck") keeps the
 optimiser's minimal-residual ("soft") answer and says so in its status.  Each channel's true
 activation is the F_max-weighted mean of the element activations of the muscles it drives on its
 side (§4.2.2).
