@@ -83,7 +83,7 @@ def _info(args: argparse.Namespace) -> int:
     print(info["model"])
     print(f"levels: {' '.join(neck.levels)}; {neck.model.nq} DOF (24 rotary, 24 translational)")
     print(f"{len(muscles)} muscles ({anat.n_muscle_elements} elements), {len(ligaments)} ligaments "
-          f"({anat.n_ligament_elements} elements), discs at {', '.join(anat.disc_levels)}")
+          f"({anat.n_ligament_elements} elements), eq 3.13 springs (discs, articulations) at {', '.join(anat.disc_levels)}")
     print(f"\n{'muscle':34s} {'side':5s} {'elem':>4s} {'PCSA cm²':>9s} {'F_max N':>8s}")
     for m in muscles:
         print(f"{m['name']:34s} {m['side']:5s} {m['elements']:4d} {m['pcsa_cm2']:9.2f} {m['f_max_N']:8.1f}")

@@ -357,7 +357,7 @@ class Anatomy:
     def __repr__(self) -> str:
         return (f"Anatomy({len(self.muscles.names)} muscles / {self.muscles.n_elements} elements, "
                 f"{len(self.ligaments.names)} ligaments / {self.ligaments.n_elements} elements, "
-                f"{len(self.disc_levels)} discs)")
+                f"{len(self.disc_levels)} eq 3.13 springs: discs and articulations)")
 
 
 def muscle_summary(anat: Anatomy, q: np.ndarray | None = None) -> list[dict[str, Any]]:
