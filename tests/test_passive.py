@@ -160,3 +160,26 @@ def test_the_muscles_rest_at_their_neutral_length_and_their_passive_pull_in_flex
             assert np.all(np.abs(pr.force_passive_N[0]) < 1e-9) and need < 0     # the head hangs forward: extension
         share[flexion] = passive / need
     assert 0.8 < share[45.0] < 1.0 and share[60.0] > 1.0, share
+
+
+def test_a_calibration_that_leaves_an_entry_out_is_named(monkeypatch):
+    """The calibration must cover every ligament entry and disc level: a gap stops the build, naming it."""
+    import cspine_pin.anatomy.anatomy as anatomy_module
+    from cspine_pin.anatomy.anatomy import CALIBRATION_FILE
+    from cspine_pin.exceptions import ModelBuildError
+    real = anatomy_module.load_yaml
+    neck = NeckModel.build()
+    for section, key in (("slack_factor", "CL@C1-C2"), ("discs", "C4-C5")):
+        def partial(name, section=section, key=key):
+            data = real(name)
+            if name != CALIBRATION_FILE:
+                return data
+            out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+            del out[section][key]
+            return out
+        monkeypatch.setattr(anatomy_module, "load_yaml", partial)
+        with pytest.raises(ModelBuildError, match=key):
+            Anatomy(neck)
+    monkeypatch.setattr(anatomy_module, "load_yaml", real)
+    with pytest.raises(ModelBuildError, match="passive"):
+        Anatomy(neck, passive="tuned")
