@@ -44,6 +44,7 @@ from .model.dynamics import InverseDynamics
 from .model.kinematics import posture_from_angles, posture_from_joint_angles, rates
 from .model.neck import NeckModel
 from .names import COMPONENTS, ROTATIONS
+from .resources import model_data_digest
 from .solve.optimization import SOLVERS, Solver
 
 #: How NeckEvaluator computes the paths' Jacobians ∂ℓ/∂q.
@@ -537,6 +538,7 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
         attrs={"solver": solver, "soft": int(bool(solver_options.get("soft"))),
                "emg_masked_channels": ",".join(masked_channels), "undriven": undriven_said, "trial": trial.name, "model": repr(model), "helmet": model.helmet,
                "specific_tension_N_cm2": float(anat.hill.sigma_max_N_cm2),
+               "passive_tissues": anat.passive, "model_data_digest": model_data_digest(),
                "flexor_specific_tension_N_cm2": float(anat.muscles.specific_tension_N_cm2[anat.muscles.flexor][0]),
                "percentile": float(model.percentile), "sex": model.sex,
                "scale_factors": json.dumps({k: [float(x) for x in v] for k, v in model.scale_factors.items()}),

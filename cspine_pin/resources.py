@@ -12,6 +12,7 @@ dataset with a file missing is a broken installation, never an empty table.
 from __future__ import annotations
 
 import functools
+import hashlib
 from importlib import resources
 from pathlib import Path
 from typing import Any, NoReturn
@@ -59,6 +60,20 @@ def xacro_path() -> Path:
 
 def meshes_dir() -> Path:
     return models_dir() / "meshes"
+
+
+@functools.lru_cache(maxsize=None)
+def model_data_digest() -> str:
+    """SHA-256 (hex, 16 characters) of the model's data: the xacro and every file of ``anatomy/``.
+
+    What a result depends on beyond the code: a batch's fingerprint carries it, so that results made
+    with other data (a new passive calibration, say) are recomputed, never reused.
+    """
+    h = hashlib.sha256()
+    for path in [xacro_path(), *sorted((models_dir() / "anatomy").glob("*"))]:
+        if path.is_file():
+            h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
 
 
 def marker_sets_dir() -> Path:

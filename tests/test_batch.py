@@ -419,3 +419,19 @@ def test_workers_and_scheduler_exclude_each_other(cohort, tmp_path, capsys):
         run_batch(cohort, tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")
     assert main(["batch", str(cohort), "--out", str(tmp_path / "out"), "--workers", "-1"]) == 2
     assert "workers" in capsys.readouterr().err
+
+
+def test_results_made_with_other_model_data_are_recomputed_not_reused(cohort, tmp_path, monkeypatch):
+    """A new passive calibration (or any change to models/) changes every load: a rerun must redo the
+    trials, and each result says which data and passive tissues made it."""
+    from cspine_pin import resources
+    import cspine_pin.study.batch as batch_module
+    out = tmp_path / "out"
+    run_batch(cohort, out, workers=0)
+    ds = xr.open_dataset(next((out / "trials").glob("*/result.nc")))
+    assert ds.attrs["passive_tissues"] == "calibrated"
+    assert ds.attrs["model_data_digest"] == resources.model_data_digest() and len(ds.attrs["model_data_digest"]) == 16
+    ds.close()
+    assert run_batch(cohort, out, workers=0).done == []
+    monkeypatch.setattr(batch_module, "model_data_digest", lambda: "0" * 16)
+    assert len(run_batch(cohort, out, workers=0).done) == 4

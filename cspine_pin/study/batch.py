@@ -63,6 +63,7 @@ from ..io.manifest import Manifest, TrialSpec, load_trial, location, read_manife
 from ..io.trial import Trial
 from ..model.neck import DEFAULT_SPECIFIC_TENSION_N_CM2, NeckModel, validate_specific_tension
 from ..names import SUMMARY_COLUMNS
+from ..resources import model_data_digest
 from ..pipeline import NeckEvaluator, run_trial
 from ..solve.optimization import SOLVERS
 from .batch_outputs import (is_complete, locked, one_line, previous_record, remove_temporary, write_failure,
@@ -266,7 +267,8 @@ class BatchResult:
 
 
 def fingerprint(spec: TrialSpec, settings: RunSettings) -> str:
-    """A digest of what a trial's result depends on: its row, its settings, its files' sizes and mtimes."""
+    """A digest of what a trial's result depends on: its row, its settings, its files' sizes and mtimes,
+    the code's version and the model's data (:func:`~cspine_pin.resources.model_data_digest`)."""
     from .. import __version__
 
     files = []
@@ -279,7 +281,7 @@ def fingerprint(spec: TrialSpec, settings: RunSettings) -> str:
     run = {**settings.for_trial(spec), "exact": settings.exact, "solver_options": dict(settings.solver_options)}
     if settings.sto:                    # only then: a run without .sto files keeps its earlier fingerprint
         run["sto"] = True
-    content = {"version": __version__, "row": row, "files": files, "settings": run}
+    content = {"version": __version__, "model_data": model_data_digest(), "row": row, "files": files, "settings": run}
     return hashlib.sha256(json.dumps(content, sort_keys=True, default=repr).encode()).hexdigest()
 
 
