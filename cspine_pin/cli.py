@@ -127,13 +127,15 @@ def _passive_info(anat: Anatomy) -> dict:
              "in_vitro_sd_deg": c.target.sd_deg, "model_angles_deg": c.angles_deg,
              "model_rom_deg": c.model_rom_deg, "within_2sd": c.within_2sd} for c in in_vitro_comparison(anat)]
     with_sd = [r for r in rows if r["within_2sd"] is not None]
-    return {"angles_deg": list(PASSIVE_ANGLES_DEG), "moment_Nm": curves, "in_vitro": rows,
+    return {"tissues": anat.passive, "angles_deg": list(PASSIVE_ANGLES_DEG), "moment_Nm": curves, "in_vitro": rows,
             "within_2sd": sum(r["within_2sd"] for r in with_sd), "targets_with_sd": len(with_sd)}
 
 
 def _print_passive(passive: dict) -> None:
-    print("\npassive moment (N·m) holding one level at an angle, muscles off, the other levels neutral "
-          "(cspine_pin.anatomy.passive)")
+    tissues = {"calibrated": "calibrated (models/anatomy/passive_calibration.yaml, scripts/calibrate_passive.py)",
+               "thesis": "the thesis's (slack 1.05 × neutral, Table 3.4)"}[passive["tissues"]]
+    print(f"\npassive moment (N·m) holding one level at an angle, muscles off, the other levels neutral "
+          f"(cspine_pin.anatomy.passive); passive tissues {tissues}")
     angles = passive["angles_deg"]
     shown = [i for i, a in enumerate(angles) if a in (5.0, 10.0, 20.0, 30.0)]
     print(f"{'level':6s} {'direction':15s} " + " ".join(f"{angles[i]:>7g}°" for i in shown))

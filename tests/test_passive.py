@@ -129,6 +129,7 @@ def test_bad_input_is_named(anat):
 def test_info_passive(capsys):
     assert main(["info", "--passive", "--json"]) == 0
     passive = json.loads(capsys.readouterr().out)["passive"]
+    assert passive["tissues"] == "calibrated"
     assert set(passive["moment_Nm"]) == {"C0-C1", "C1-C2", "C2-C3", "C3-C4", "C4-C5", "C5-C6", "C6-C7", "C7-T1"}
     assert set(passive["moment_Nm"]["C1-C2"]) == set(DIRECTIONS)
     assert len(passive["moment_Nm"]["C1-C2"]["flexion"]) == len(passive["angles_deg"])
