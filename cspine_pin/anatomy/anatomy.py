@@ -179,7 +179,7 @@ class Anatomy:
         muscles, ligaments: element tables; muscle elements come first in ``paths``.
         paths: one PathSet over all elements (muscles then ligaments): a description, shared;
             evaluate it in a workspace of your own (``paths.create_data()``).
-        rest_length_m: neutral lengths of all elements (muscle rest length, ligament ℓ/1.05).
+        rest_length_m: neutral lengths of all elements (muscle rest length; a ligament's slack length is a factor of it).
         discs: DiscLaw (eq 3.13); disc_levels: the levels it acts at, the discs' (C2-C3 ... C7-T1) and,
             calibrated, the upper-cervical articulations' (C0-C1, C1-C2: the same law for their joints);
             disc_index: their rotary q indices.

@@ -99,7 +99,7 @@ class LigamentLaw:
 
     k_N_mm: effective collagen stiffness; sigma_mm, mu_mm: spread and mean of the fibre slack
     lengths; a_force, a_disp: level and sex factors; n: number of elements of the element's
-    ligament; slack_length_m: 1.05 × neutral length.
+    ligament; slack_length_m: the thesis's 1.05 × neutral length, or the passive calibration's factor.
     """
 
     k_N_mm: np.ndarray
