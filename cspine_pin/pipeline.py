@@ -375,6 +375,82 @@ def run_trial(model: NeckModel, trial, solver: str = "emg_assisted", *, anatomy:
                           jacobian=jacobian, plausibility=plausibility, **solver_options)
 
 
+@dataclasses.dataclass
+class TrialInputs:
+    """What a trial gives every frame before the solve (:func:`trial_inputs`): the posture analysed q,
+    its rates v, a (N, 48), RNEA's ``loads`` (with ``tau``), the element activations (N, E_m), the
+    implausible frames and their ``check``, the EMG masking and the undriven rule said with the result;
+    ``dynamics`` the keyword arguments RNEA was called with beyond q, v, a (the thorax, the load on the head)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    loads: object
+    activation: np.ndarray
+    implausible: np.ndarray
+    check: object
+    emg_masked: np.ndarray
+    masked_channels: list
+    undriven: str
+    dynamics: dict
+
+
+def trial_inputs(model: NeckModel, trial, ev: NeckEvaluator, *, solver: str = "emg_assisted", exact: bool = False,
+                 cutoff_hz: float | None = 6.0, activation_model: str = "winter", exclude_channels: Sequence[str] = (),
+                 undriven: str | None = None, undriven_value: float | None = None, rom_tolerance_deg: float = 2.0,
+                 plausibility: bool = True) -> TrialInputs:
+    """The kinematics, inverse dynamics and activations of a trial, as :func:`run_trial` computes them
+    before its solve (the same arguments); what an analysis that re-solves frames needs."""
+    anat = ev.anatomy
+    n = trial.n_frames
+    check = None
+    angles, thorax = trial.angles_deg, trial.thorax_rotation
+    joint_angles = getattr(trial, "joint_angles_deg", None)
+    if joint_angles is not None and exact:
+        raise InvalidInputError("exact", "applies to head-thorax angles; this trial gives every level's own angles "
+                                         "(the posture itself, nothing to refine)")
+    implausible = np.zeros(n, dtype=bool)
+    if plausibility:
+        check = check_kinematics(trial.angles_deg, trial.rate_hz, trial.markers_m, trial.unmeasured)
+        implausible = check.flagged
+        if check.any:
+            # bridged before the low-pass, so the fault does not leak into its neighbours
+            angles = bridge(angles, implausible)
+            joint_angles = None if joint_angles is None else bridge(joint_angles, implausible)
+            thorax = None if thorax is None else hold(thorax, implausible)
+    if joint_angles is not None:
+        q_raw = posture_from_joint_angles(model, joint_angles, rom_tolerance_deg=rom_tolerance_deg)
+    else:
+        q_raw = posture_from_angles(model, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
+    q, v, a = rates(q_raw, trial.rate_hz, cutoff_hz)
+    dynamics = dict(trunk_rotation=thorax, external_force_N=trial.external_force_N,
+                    external_moment_Nm=trial.external_moment_Nm,
+                    external_point_in_skull_m=trial.external_point_in_skull_m, external_frame=trial.external_frame)
+    loads = ev.dynamics.compute(q, v, a, **dynamics)
+    t = anat.muscles
+    muscle_names = list(dict.fromkeys(t.names))
+    n_muscle = ev.n_muscle
+    if n_muscle and trial.emg is not None:
+        groups = dict(zip(t.names, t.groups))
+        ma = trial.muscle_activation(muscle_names, activation_model, undriven=undriven, undriven_value=undriven_value,
+                                     exclude_channels=exclude_channels, groups=groups)
+        act = ev.element_activation(ma.muscles, ma.sides, np.clip(ma.activation, 0.0, 1.0))
+        emg_masked = ma.masked.any(axis=1)
+        masked_channels = sorted({d for d, m in zip(ma.driven_by, ma.masked.any(axis=0)) if m})
+        # the rule the undriven muscles followed, said with the result (the map's default unless asked)
+        rule = ma.undriven_rule
+        value = float(EmgMap.default().undriven_value if undriven_value is None else undriven_value)
+        undriven_said = f"{rule} {value:g}" if rule == "constant" else rule
+    else:
+        if n_muscle and SOLVERS[solver].needs_emg:
+            raise InvalidInputError("emg", f"solver {solver} needs EMG; trial {trial.name!r} has none "
+                                           "(use static_optimization)")
+        act = np.zeros((n, n_muscle))
+        emg_masked, masked_channels = np.zeros(n, dtype=bool), []
+        undriven_said = "none (no EMG)"
+    return TrialInputs(q, v, a, loads, act, implausible, check, emg_masked, masked_channels, undriven_said, dynamics)
+
+
 def check_conditions(model: NeckModel, trial) -> None:
     """InvalidInputError unless the trial's helmet, percentile and sex are the model's."""
     for field, recorded, modelled in (("helmet", trial.helmet, model.helmet),
@@ -398,50 +474,15 @@ def _run_trial(model: NeckModel, trial, solver: str, *, anatomy: Anatomy | None,
                                     jacobian=jacobian)
     anat = ev.anatomy
     n = trial.n_frames
-    angles, thorax = trial.angles_deg, trial.thorax_rotation
-    joint_angles = getattr(trial, "joint_angles_deg", None)
-    if joint_angles is not None and exact:
-        raise InvalidInputError("exact", "applies to head-thorax angles; this trial gives every level's own angles "
-                                         "(the posture itself, nothing to refine)")
-    implausible = np.zeros(n, dtype=bool)
-    if plausibility:
-        check = check_kinematics(trial.angles_deg, trial.rate_hz, trial.markers_m, trial.unmeasured)
-        implausible = check.flagged
-        if check.any:
-            # bridged before the low-pass, so the fault does not leak into its neighbours
-            angles = bridge(angles, implausible)
-            joint_angles = None if joint_angles is None else bridge(joint_angles, implausible)
-            thorax = None if thorax is None else hold(thorax, implausible)
-    if joint_angles is not None:
-        q_raw = posture_from_joint_angles(model, joint_angles, rom_tolerance_deg=rom_tolerance_deg)
-    else:
-        q_raw = posture_from_angles(model, angles, exact=exact, rom_tolerance_deg=rom_tolerance_deg)
-    q, v, a = rates(q_raw, trial.rate_hz, cutoff_hz)
-    loads = ev.dynamics.compute(q, v, a, trunk_rotation=thorax,
-                                external_force_N=trial.external_force_N, external_moment_Nm=trial.external_moment_Nm,
-                                external_point_in_skull_m=trial.external_point_in_skull_m,
-                                external_frame=trial.external_frame)
+    inputs = trial_inputs(model, trial, ev, solver=solver, exact=exact, cutoff_hz=cutoff_hz,
+                          activation_model=activation_model, exclude_channels=exclude_channels, undriven=undriven,
+                          undriven_value=undriven_value, rom_tolerance_deg=rom_tolerance_deg,
+                          plausibility=plausibility)
+    q, v, loads, act = inputs.q, inputs.v, inputs.loads, inputs.activation
+    implausible, check = inputs.implausible, inputs.check
+    emg_masked, masked_channels, undriven_said = inputs.emg_masked, inputs.masked_channels, inputs.undriven
     t = anat.muscles
-    muscle_names = list(dict.fromkeys(t.names))
     n_muscle = ev.n_muscle
-    if n_muscle and trial.emg is not None:
-        groups = dict(zip(t.names, t.groups))
-        ma = trial.muscle_activation(muscle_names, activation_model, undriven=undriven, undriven_value=undriven_value,
-                                     exclude_channels=exclude_channels, groups=groups)
-        act = ev.element_activation(ma.muscles, ma.sides, np.clip(ma.activation, 0.0, 1.0))
-        emg_masked = ma.masked.any(axis=1)
-        masked_channels = sorted({d for d, m in zip(ma.driven_by, ma.masked.any(axis=0)) if m})
-        # the rule the undriven muscles followed, said with the result (the map's default unless asked)
-        rule = ma.undriven_rule
-        value = float(EmgMap.default().undriven_value if undriven_value is None else undriven_value)
-        undriven_said = f"{rule} {value:g}" if rule == "constant" else rule
-    else:
-        if n_muscle and SOLVERS[solver].needs_emg:
-            raise InvalidInputError("emg", f"solver {solver} needs EMG; trial {trial.name!r} has none "
-                                           "(use static_optimization)")
-        act = np.zeros((n, n_muscle))
-        emg_masked, masked_channels = np.zeros(n, dtype=bool), []
-        undriven_said = "none (no EMG)"
     qp = Solver(solver, **solver_options) if n_muscle else None
     n_ligament = anat.n_ligament_elements
     out = {k: np.full(s, np.nan) for k, s in {
