@@ -31,6 +31,8 @@ from .model import NeckModel
 from .model.neck import DEFAULT_SPECIFIC_TENSION_N_CM2, validate_specific_tension
 from .names import HELMETS, ROTATIONS, SEXES, SUMMARY_COLUMNS
 from .pipeline import NeckEvaluator, run_trial
+from .sensitivity import study as sensitivity
+from .sensitivity.cases import manifest_sources, model_key, thesis_sources
 from .solve.optimization import SOLVERS
 from .study.batch import check_workers, run_batch
 from .study.benchmark import BENCH_REFERENCE_FRAMES, ONE_THREAD_ENV, benchmark, one_thread
@@ -619,6 +621,110 @@ def _demo_parser(sub) -> None:
     p.set_defaults(func=_demo)
 
 
+# --- cspine sensitivity (issue 18) -------------------------------------------------------------------
+def _items(text: str | None) -> list[str] | None:
+    return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _sensitivity(args: argparse.Namespace) -> int:
+    from .sensitivity.reference import client_for
+    from .sensitivity.sobol import parse_groups
+    outputs, levels = sensitivity.check_selection(_items(args.outputs), _items(args.levels))
+    check_workers(args.workers)
+    if args.method != "sobol" and args.groups is not None:
+        raise InvalidInputError("--groups", "applies to --method sobol")
+    if args.samples is not None and (args.samples < 2 or args.samples & (args.samples - 1)):
+        raise InvalidInputError("--samples", f"N must be a power of 2 (Sobol sequence), got {args.samples}")
+    check_output(args.out, "--out")
+    sources = []
+    for item in args.trials:
+        if not item.lower().endswith(".csv"):
+            raise InvalidInputError("TRIAL_OR_MANIFEST", f"{item}: give a manifest (.csv, docs/manifest.md) whose rows "
+                                                         "name the trials and their holds")
+        sources += manifest_sources(read_manifest(item, solvers=("emg_assisted",)))
+    sources = sources or thesis_sources(quick=args.quick)
+    key = model_key(sources)
+    table = key.perturber().table
+    groups = parse_groups(args.groups or "default", table) if args.method == "sobol" else None
+    print(f"{len(table)} parameters (the thesis: 9,833); {len(sources)} trials: "
+          f"{', '.join(s.name for s in sources)}", flush=True)
+    if args.method == "local":
+        ds = sensitivity.run_local(key, sources)
+    elif args.method == "reference":
+        per_kind = args.sample if args.sample is not None else (2 if args.quick else None)
+        parameters = sensitivity.sample_parameters(table, per_kind)
+        print(f"reference: {len(parameters)} parameters, {2 * len(parameters) * len(sources)} runs of run_trial",
+              flush=True)
+        if args.workers == 0:
+            ds = sensitivity.run_reference(key, sources, Path(args.out), parameters)
+        else:
+            with client_for(args.workers or os.cpu_count() or 1, args.scheduler) as client:
+                ds = sensitivity.run_reference(key, sources, Path(args.out), parameters, client=client)
+    else:
+        n = args.samples or (2 if args.quick else 16)
+        print(f"sobol: {len(groups)} groups, N = {n} and {2 * n}: {2 * n * (len(groups) + 2)} runs", flush=True)
+        if args.workers == 0:
+            ds = sensitivity.run_sobol(key, sources, groups, n)
+        else:
+            with client_for(args.workers or os.cpu_count() or 1, args.scheduler) as client:
+                ds = sensitivity.run_sobol(key, sources, groups, n, client=client)
+    ds = ds.sel(output=outputs, level=levels)
+    paths = sensitivity.write(ds, Path(args.out))
+    print(f"{args.method} analysis in {ds.attrs['seconds']:.1f} s; wrote " + ", ".join(str(p) for p in paths.values()))
+    if args.method == "sobol":
+        return 0
+    largest = sensitivity.largest_by_parameter(ds.sel(output=[o for o in outputs if o == "compression"] or outputs))
+    for name, value in largest.head(5).items():
+        print(f"  {value:9.4f}  {name}")
+    undefined = int(np.sum(np.isnan(ds["derivative"]).all("parameter")))
+    flags = {k: int(ds[k].any(("output", "level", "trial")).sum()) for k in ("active_set_change", "median_switch")
+             if k in ds}
+    if flags:
+        print("parameters whose reference step changes a median frame's active set: "
+              f"{flags['active_set_change']}; that may move a median to another frame: {flags['median_switch']}")
+    if undefined:
+        notes = sorted({str(n) for n in ds["note"].values.ravel() if n}) if "note" in ds else []
+        print(f"cspine sensitivity: {undefined} medians not differentiated (soft or unsolved median frames): "
+              + "; ".join(notes[:3]), file=sys.stderr)
+        return 1
+    return 0
+
+
+def _sensitivity_parser(sub) -> None:
+    p = sub.add_parser("sensitivity", help="every parameter's sensitivity coefficient, or Sobol indices (§4.2.5)",
+                       description="Sensitivity of the hold's median compression and shears at every level to the "
+                                   "model's parameters (thesis §4.2.5, eq 4.1: S_p = dC/dp p/C): --method local "
+                                   "differentiates through the frame problem (every parameter, minutes), reference "
+                                   "takes central differences of the whole run_trial on Dask (the thesis's method, "
+                                   "resumable), sobol gives Sobol first-order and total indices of parameter groups "
+                                   "(SALib, Saltelli sampling, N and 2N) on Dask.  Writes DIR/sensitivity.nc "
+                                   "(parameter x output x level x trial), DIR/top_coefficients.csv and the figures "
+                                   "(largest.png, largest_non_geometric.png, grouped_totals.png: Figures 4.12-4.13; "
+                                   "sobol.png).  Without a manifest: the synthetic subject's three thesis trials "
+                                   "(neutral, 45° flexion with 45° rotation, 20° left lateral bending).",
+                       epilog="Exit status: 0 done; 1 some medians could not be differentiated (their median frame "
+                              "soft or unsolved: NaN, and the note says which); 2 bad input (an unknown group, a "
+                              "range with lower > upper, an output or level not in the result), nothing written; "
+                              "130 interrupted (Ctrl-C): finished reference blocks are kept and a rerun resumes.")
+    p.add_argument("trials", metavar="TRIAL_OR_MANIFEST", nargs="*", help="manifests (docs/manifest.md) of one "
+                                                                          "subject's trials; default the thesis's three")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--method", choices=sensitivity.METHODS, default="local", help="default local")
+    p.add_argument("--outputs", metavar="LIST", help="compression,ap_shear,ml_shear (default all)")
+    p.add_argument("--levels", metavar="LIST", help="levels, e.g. C4-C5,C5-C6 (default all eight)")
+    p.add_argument("--workers", metavar="N", type=int, help="Dask worker processes (default one per CPU; 0: in "
+                                                            "this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler instead of a local cluster")
+    p.add_argument("--quick", action="store_true", help="short trials (1-s holds); reference: 2 parameters of "
+                                                        "every kind; sobol: N = 2")
+    p.add_argument("--sample", metavar="K", type=int, help="reference: K random parameters of every kind "
+                                                           "(default all)")
+    p.add_argument("--groups", metavar="SPEC", help="sobol: 'default' or NAME=KIND[:GROUP][@AXIS]:MODE:LOW:HIGH;... "
+                                                    "(MODE offset, scale or value; see cspine_pin.sensitivity.sobol)")
+    p.add_argument("--samples", metavar="N", type=int, help="sobol: N, a power of 2 (default 16)")
+    p.set_defaults(func=_sensitivity)
+
+
 # --- cspine view (issue 17) ------------------------------------------------------------------------
 def parse_posture(text: str | None) -> dict[str, float]:
     """``flexion=45,axial_rotation=30`` → angles in degrees (InvalidInputError naming --posture)."""
@@ -749,6 +855,7 @@ def build_parser() -> argparse.ArgumentParser:
     _run_parser(sub)
     _batch_parser(sub)
     _view_parser(sub)
+    _sensitivity_parser(sub)
     p = sub.add_parser("bench", help="time the per-frame pipeline against the thesis's method",
                        description="Time run_trial on the default model with a synthetic slow head movement and "
                                    "normalised EMG on the ten thesis channels (emg_assisted, undriven muscles at "

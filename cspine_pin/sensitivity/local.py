@@ -205,10 +205,19 @@ class LocalAnalysis:
     def analyse(self, name: str, trial, window_s: tuple[float, float], result: TrialResult | None = None
                 ) -> TrialSensitivity:
         """The derivatives of the 24 hold medians of one trial to every parameter."""
-        with threadpool_limits(limits=1):
-            return self._analyse(name, trial, window_s, result)
+        return self.analyse_all([(name, trial, window_s)], [result])[0]
 
-    def _analyse(self, name, trial, window_s, result) -> TrialSensitivity:
+    def analyse_all(self, cases: Sequence[tuple[str, object, tuple[float, float]]],
+                    results: Sequence[TrialResult | None] | None = None) -> list[TrialSensitivity]:
+        """:meth:`analyse` of several trials (name, Trial, hold window in s), the models of the
+        finite-difference kinds built once for all of them."""
+        results = list(results) if results is not None else [None] * len(cases)
+        with threadpool_limits(limits=1):
+            prepared = [self._prepare(*case, result) for case, result in zip(cases, results)]
+            data = self._data_kinds_derivatives(prepared)
+            return [self._finish(prep, d) for prep, d in zip(prepared, data)]
+
+    def _prepare(self, name, trial, window_s, result) -> dict:
         ev = self.evaluator
         result = result or run_trial(self.neck, trial, self.solver, evaluator=ev)
         inputs = trial_inputs(self.neck, trial, ev, solver=self.solver)
@@ -218,21 +227,23 @@ class LocalAnalysis:
         med = hold_medians(ds["joint_load_N"].values, window)
         frames = sorted({f for fr in med.frames for f in fr})
         status = ds["status"].values
+        good = [f for f in frames if status[f] == "solved"]
+        return dict(name=name, time=time, status=status, med=med, good=good, q=inputs.q[good], v=inputs.v[good],
+                    a=inputs.a[good], tau=inputs.loads.tau[good], act=inputs.activation[good],
+                    gains=ds["gain"].values[good], dyn=_sliced(inputs.dynamics, good, len(time)))
+
+    def _finish(self, prep: dict, data_derivs: dict) -> TrialSensitivity:
+        ev = self.evaluator
         n_p = len(self.table)
+        med, status, time, good = prep["med"], prep["status"], prep["time"], prep["good"]
         derivative = np.zeros((24, n_p))
         active = np.zeros((24, n_p), dtype=bool)
         per_frame: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        good = [f for f in frames if status[f] == "solved"]
         if good:
-            q, v, a = inputs.q[good], inputs.v[good], inputs.a[good]
-            tau = inputs.loads.tau[good]
-            act = inputs.activation[good]
-            gains = ds["gain"].values[good]
-            dyn = _sliced(inputs.dynamics, good, len(time))
-            data_derivs = self._data_kinds_derivatives(q, v, a, act, dyn)
-            problems = ev.frames(q, v, tau, act)
+            q, v, act = prep["q"], prep["v"], prep["act"]
+            problems = ev.frames(q, v, prep["tau"], act)
             for i, f in enumerate(good):
-                per_frame[f] = self._frame(problems[i], gains[i], q[i], v[i], act[i],
+                per_frame[f] = self._frame(problems[i], prep["gains"][i], q[i], v[i], act[i],
                                             {k: d[i] for k, d in data_derivs.items()})
         note, med_status = [], []
         for o in range(24):
@@ -256,29 +267,43 @@ class LocalAnalysis:
                 med_status.append("solved")
         step = REPORT_STEP * self.scale
         switch = np.abs(derivative * step[None]) > med.gap[:, None]
-        return TrialSensitivity(name, derivative, med, active, switch, note, med_status)
+        return TrialSensitivity(prep["name"], derivative, med, active, switch, note, med_status)
 
     # ------------------------------------------------------------------------------------------
-    def _data_kinds_derivatives(self, q, v, a, act, dynamics) -> dict[int, np.ndarray]:
-        """For the kinds of ``data_kinds``: per parameter, central differences of the problem data at the
-        frames: {parameter: (frames, 24 × m) dA, (frames, m) dF, (frames, 24) db, (frames, m × 24) dP,
-        (frames, 24) dt0} packed in one dict of arrays per parameter."""
-        out: dict[int, np.ndarray] = {}
+    def _data_kinds_derivatives(self, prepared: list[dict]) -> list[dict]:
+        """For the kinds of ``data_kinds``, per trial and parameter, central differences of the problem data
+        at the trial's median frames: (frames, 24, m) dA, (frames, m) dF, (frames, 24) db, (frames, m, 24)
+        dP, (frames, 24) dt0.  Each shifted model is built once for every trial; an inertia changes RNEA
+        alone (no paths evaluated)."""
+        out: list[dict] = [{} for _ in prepared]
         idx = np.flatnonzero(np.isin(self.table.kind, self.data_kinds))
+        m = self.n_m
         for p in idx:
             h = DATA_STEP * self.scale[p]
-            sides = []
+            inertial = self.table.kind[p] in INERTIAL_KINDS
+            sides: list[list[tuple]] = [[] for _ in prepared]
             for sign in (1.0, -1.0):
                 values = self.table.value.astype(float).copy()
                 values[p] += sign * h
                 neck, anat = self.perturber(values)
-                ev = NeckEvaluator(neck, anat)
-                tau = InverseDynamics(neck).compute(q, v, a, **dynamics).tau
-                pr = ev.frames(q, v, tau, act)
-                t0 = tau[:, self.trans] + pr.ligament_trans_N
-                sides.append((pr.A_muscle, pr.force_N, pr.b_Nm, pr.P_muscle, t0))
-            out[p] = tuple((x - y) / (2 * h) for x, y in zip(*sides))
-        return {p: _Frames(d) for p, d in out.items()}
+                ev = None if inertial else NeckEvaluator(neck, anat)
+                dynamics = InverseDynamics(neck)
+                for t, prep in enumerate(prepared):
+                    if not prep["good"]:
+                        continue
+                    tau = dynamics.compute(prep["q"], prep["v"], prep["a"], **prep["dyn"]).tau
+                    if inertial:
+                        n = len(tau)
+                        sides[t].append((np.zeros((n, 24, m)), np.zeros((n, m)), tau[:, self.rot],
+                                         np.zeros((n, m, 24)), tau[:, self.trans]))
+                        continue
+                    pr = ev.frames(prep["q"], prep["v"], tau, prep["act"])
+                    sides[t].append((pr.A_muscle, pr.force_N, pr.b_Nm, pr.P_muscle,
+                                     tau[:, self.trans] + pr.ligament_trans_N))
+            for t, side in enumerate(sides):
+                if side:
+                    out[t][p] = _Frames(tuple((x - y) / (2 * h) for x, y in zip(*side)))
+        return out
 
     def _frame(self, problem, gain, q, v, activation, data_derivs) -> tuple[np.ndarray, np.ndarray]:
         """(24, parameters) derivatives of the frame's loads, and the parameters whose reference step
@@ -467,9 +492,9 @@ class LocalAnalysis:
                 T.db[by, disc_rows[:, c]] -= dM[:, c]
         # --- finite differences of the problem data ---
         for p, (dA, dF, db, dP, dt0) in data_derivs.items():
-            e = np.arange(n_m)
-            T.add_F(np.full(n_m, p), e, dF)
-            T.add_A(np.full(n_m, p), e, dA.T, dP)
+            e = np.flatnonzero(np.any(dA != 0.0, axis=0) | (dF != 0.0) | np.any(dP != 0.0, axis=1))
+            T.add_F(np.full(len(e), p), e, dF[e])
+            T.add_A(np.full(len(e), p), e, dA.T[e], dP[e])
             T.db[p] += db
             T.dt0[p] += dt0
         return T

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -138,7 +139,11 @@ class ParameterTable:
 
     def of_kind(self, kind: str) -> np.ndarray:
         """Positions of the parameters of ``kind``, in the kind's own order (``index``)."""
-        return np.flatnonzero(self.kind == kind)
+        return self._positions[kind] if kind in self._positions else np.zeros(0, dtype=int)
+
+    @functools.cached_property
+    def _positions(self) -> dict[str, np.ndarray]:
+        return {k: np.flatnonzero(self.kind == k) for k in KINDS}
 
     def counts(self) -> dict[str, int]:
         return {k: int(np.sum(self.kind == k)) for k in KINDS}
