@@ -30,8 +30,10 @@ The problem-data derivatives:
 Reported, not hidden: frames whose median frame is soft or unsolved (no derivative: NaN and a
 note), parameters whose step of the reference (:data:`REPORT_STEP` of their scale) would change the
 median frame's active set (a free gain reaching 0 or a bound's multiplier changing sign, by the
-forward sensitivities of the same factorisation), and those whose step could move the median to
-another frame (the change predicted exceeds the gap to the next value of the hold).
+forward sensitivities of the same factorisation) or take a muscle element across l̃ = 1, where the
+passive force of eq 3.14 has a kink (a neutral posture sits on it: rest length = neutral length) —
+both ``active_set_change`` — and those whose step could move the median to another frame
+(``median_switch``: the change predicted exceeds the gap to the next value of the hold).
 """
 
 from __future__ import annotations
@@ -347,6 +349,7 @@ class LocalAnalysis:
         contribution += (F[e] * g[e])[:, None] * (terms.dP @ S.T)
         np.add.at(deriv, pp, contribution)
         changes = self._active_set(A, F, g, free, y, lu, nf, terms, n_p)
+        changes |= terms.at_kink(REPORT_STEP * self.scale, n_p)
         return deriv.T, changes
 
     def _active_set(self, A, F, g, free, y, lu, nf, terms, n_p) -> np.ndarray:
@@ -429,6 +432,7 @@ class LocalAnalysis:
             drest = self.dl_neutral[s, ax] * neutral_ratio[e]
             if is_muscle:
                 dF = d_l[e] * dlen + d_v[e] * (dJrow @ v) + d_r[e] * drest
+                T.add_kink(pidx, e, (dlen - length[e] / rest[e] * drest) / rest[e])
                 T.add_F(pidx, e, dF)
                 T.add_A(pidx, e, -dJrow[:, self.rot], dJrow[:, self.trans])
             else:
@@ -458,6 +462,8 @@ class LocalAnalysis:
             pidx = table.of_kind("muscle_slack")
             by_e = pidx[np.argsort(table.index[pidx])]
             T.add_F(by_e, np.arange(n_m), d_r)                                 # the rest length is the slack parameter
+            T.add_kink(by_e, np.arange(n_m), -length[:n_m] / rest[:n_m] ** 2)
+        T.l_norm = length[:n_m] / rest[:n_m]
         # --- ligament laws ---
         e_l = a.ligaments.element_ligament
         ligament_partials = dict(zip(LIGAMENT_LAW, dl_law))
@@ -539,6 +545,20 @@ class _Terms:
         self._A: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.db = np.zeros((n_p, 24))
         self.dt0 = np.zeros((n_p, 24))
+        self.kinks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.l_norm = np.zeros(0)
+
+    def add_kink(self, p, e, dl_norm) -> None:
+        """Parameters p move muscle element e's normalised length by dl_norm per unit (the passive law's kink at 1)."""
+        self.kinks.append((np.asarray(p), np.asarray(e), np.asarray(dl_norm, dtype=float)))
+
+    def at_kink(self, step: np.ndarray, n_p: int) -> np.ndarray:
+        """Parameters whose step takes an element across l̃ = 1, where the passive force (eq 3.14) has its kink."""
+        out = np.zeros(n_p, dtype=bool)
+        for p, e, d in self.kinks:
+            hit = np.abs(self.l_norm[e] - 1.0) <= np.abs(d) * step[p]
+            out[p[hit]] = True
+        return out
 
     def add_F(self, p, e, value) -> None:
         self._F.append((np.asarray(p), np.asarray(e), np.asarray(value, dtype=float)))

@@ -1,0 +1,105 @@
+"""The fast local coefficients against the thesis's finite differences (issue 18's acceptance).
+
+On the synthetic subject's three thesis trials, a random sample of K parameters of every kind
+(K = 9: 216 parameters of the 24 kinds) is differentiated both ways: ``run_local`` (every parameter)
+and ``run_reference`` (central differences of the whole run_trial on a Dask LocalCluster).  Each
+(parameter, output, level, trial) agrees when the normalised coefficients (∂C/∂p · scale / C) are
+within 2 % relative or 1e-4 absolute; a disagreement is "reported" when the local analysis flagged
+it (an active-set change or a median that may switch frames within the reference's step), else it
+is a failure.  Also prints the reference's seconds per parameter and its extrapolation to every
+parameter.
+
+    python scripts/sensitivity_check.py [--per-kind 9] [--workers 2] [--quick] [--json] [--dir DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cspine_pin.sensitivity.cases import model_key, thesis_sources
+from cspine_pin.sensitivity.reference import client_for
+from cspine_pin.sensitivity.study import run_local, run_reference, sample_parameters
+
+
+def compare(local, reference, rel=0.02, absolute=1e-4) -> dict:
+    loc = local.sel(parameter=reference["parameter"])
+    a, b = loc["normalised"].values, reference["normalised"].values
+    finite = np.isfinite(a) & np.isfinite(b)
+    err = np.abs(a - b)
+    ok = finite & ((err <= rel * np.abs(b)) | (err <= absolute))
+    flagged = (loc["active_set_change"].values | loc["median_switch"].values)
+    bad = finite & ~ok
+    kinds = reference["kind"].values
+    per_kind = {}
+    for k in sorted(set(kinds)):
+        m = kinds == k
+        per_kind[k] = {"parameters": int(m.sum()), "compared": int(finite[m].sum()), "agree": int(ok[m].sum()),
+                       "disagree_reported": int((bad & flagged)[m].sum()),
+                       "disagree_unreported": int((bad & ~flagged)[m].sum())}
+    unreported = np.argwhere(bad & ~flagged)
+    worst = sorted(((float(err[tuple(i)]), str(reference["parameter"].values[i[0]]), str(reference["output"].values[i[1]]),
+                     str(reference["level"].values[i[2]]), str(reference["trial"].values[i[3]]), float(a[tuple(i)]),
+                     float(b[tuple(i)])) for i in unreported), reverse=True)[:10]
+    return {"compared": int(finite.sum()), "agree": int(ok.sum()), "disagree_reported": int((bad & flagged).sum()),
+            "disagree_unreported": int((bad & ~flagged).sum()), "not_compared": int((~finite).sum()),
+            "per_kind": per_kind, "worst_unreported": worst,
+            "max_abs_normalised": float(np.nanmax(np.abs(b)))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--per-kind", type=int, default=9)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--quick", action="store_true", help="1-s holds (a smoke run)")
+    parser.add_argument("--dir", help="directory of the reference blocks (kept: a rerun resumes); default temporary")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    sources = thesis_sources(quick=args.quick)
+    key = model_key(sources)
+    table = key.perturber().table
+    t0 = time.perf_counter()
+    local = run_local(key, sources)
+    local_s = time.perf_counter() - t0
+    params = sample_parameters(table, args.per_kind, seed=18)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(args.dir or tmp)
+        t0 = time.perf_counter()
+        if args.workers:
+            with client_for(args.workers, None) as client:
+                reference = run_reference(key, sources, out, params, client=client)
+        else:
+            reference = run_reference(key, sources, out, params)
+        reference_s = time.perf_counter() - t0
+    per_parameter = reference.attrs["blocks_seconds_per_parameter"]
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).parent).stdout.strip()
+    result = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "commit": commit, "quick": args.quick,
+              "trials": [s.name for s in sources], "parameters": len(table), "sampled": len(params),
+              "local_s": local_s, "reference_s": reference_s, "workers": args.workers,
+              "reference_s_per_parameter_one_core": per_parameter,
+              "reference_all_parameters_h_one_core": per_parameter * len(table) / 3600.0,
+              **compare(local, reference)}
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return
+    print(f"{result['date']}, commit {commit}: {len(params)} of {len(table)} parameters, trials {', '.join(result['trials'])}")
+    print(f"local (all parameters) {local_s:.1f} s; reference ({len(params)} parameters, {args.workers} workers) "
+          f"{reference_s:.1f} s, {per_parameter:.2f} s per parameter on one core -> all {len(table)} parameters "
+          f"{result['reference_all_parameters_h_one_core']:.1f} h on one core")
+    print(f"compared {result['compared']}: agree {result['agree']}, disagree where reported "
+          f"{result['disagree_reported']}, disagree unreported {result['disagree_unreported']}")
+    for k, v in result["per_kind"].items():
+        print(f"  {k:22s} {v}")
+    for w in result["worst_unreported"]:
+        print("  unreported:", w)
+
+
+if __name__ == "__main__":
+    main()
