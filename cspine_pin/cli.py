@@ -690,22 +690,24 @@ def _sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
+SENSITIVITY_DESCRIPTION = (
+    "Sensitivity of the hold's median compression and shears at every level to the model's parameters (thesis "
+    "§4.2.5, eq 4.1: S_p = dC/dp p/C): --method local differentiates through the frame problem (every parameter, "
+    "minutes), reference takes central differences of the whole run_trial on Dask (the thesis's method, resumable), "
+    "sobol gives Sobol first-order and total indices of parameter groups (SALib, Saltelli sampling, N and 2N) on Dask. "
+    " Writes DIR/sensitivity.nc (parameter x output x level x trial), DIR/top_coefficients.csv and the figures "
+    "(largest.png, largest_non_geometric.png, grouped_totals.png: Figures 4.12-4.13; sobol.png).  Without a "
+    "manifest: the synthetic subject's three thesis trials (neutral, 45° flexion with 45° rotation, 20° left "
+    "lateral bending).")
+SENSITIVITY_EXIT = (
+    "Exit status: 0 done; 1 some medians could not be differentiated (their median frame soft or unsolved: NaN, "
+    "and the note says which); 2 bad input (an unknown group, a range with lower > upper, an output or level not in "
+    "the result), nothing written; 130 interrupted (Ctrl-C): finished reference blocks are kept and a rerun resumes.")
+
+
 def _sensitivity_parser(sub) -> None:
     p = sub.add_parser("sensitivity", help="every parameter's sensitivity coefficient, or Sobol indices (§4.2.5)",
-                       description="Sensitivity of the hold's median compression and shears at every level to the "
-                                   "model's parameters (thesis §4.2.5, eq 4.1: S_p = dC/dp p/C): --method local "
-                                   "differentiates through the frame problem (every parameter, minutes), reference "
-                                   "takes central differences of the whole run_trial on Dask (the thesis's method, "
-                                   "resumable), sobol gives Sobol first-order and total indices of parameter groups "
-                                   "(SALib, Saltelli sampling, N and 2N) on Dask.  Writes DIR/sensitivity.nc "
-                                   "(parameter x output x level x trial), DIR/top_coefficients.csv and the figures "
-                                   "(largest.png, largest_non_geometric.png, grouped_totals.png: Figures 4.12-4.13; "
-                                   "sobol.png).  Without a manifest: the synthetic subject's three thesis trials "
-                                   "(neutral, 45° flexion with 45° rotation, 20° left lateral bending).",
-                       epilog="Exit status: 0 done; 1 some medians could not be differentiated (their median frame "
-                              "soft or unsolved: NaN, and the note says which); 2 bad input (an unknown group, a "
-                              "range with lower > upper, an output or level not in the result), nothing written; "
-                              "130 interrupted (Ctrl-C): finished reference blocks are kept and a rerun resumes.")
+                       description=SENSITIVITY_DESCRIPTION, epilog=SENSITIVITY_EXIT)
     p.add_argument("trials", metavar="TRIAL_OR_MANIFEST", nargs="*", help="manifests (docs/manifest.md) of one "
                                                                           "subject's trials; default the thesis's three")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")

@@ -9,7 +9,7 @@ it (an active-set change or a median that may switch frames within the reference
 is a failure.  Also prints the reference's seconds per parameter and its extrapolation to every
 parameter.
 
-    python scripts/sensitivity_check.py [--per-kind 9] [--workers 2] [--quick] [--json] [--dir DIR]
+    python scripts/sensitivity_check.py [--per-kind 9] [--workers 2] [--quick] [--kinds K,...] [--json] [--dir DIR]
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ def main() -> None:
     parser.add_argument("--per-kind", type=int, default=9)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="1-s holds (a smoke run)")
+    parser.add_argument("--kinds", help="only these kinds, comma-separated (a smoke run)")
     parser.add_argument("--dir", help="directory of the reference blocks (kept: a rerun resumes); default temporary")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -68,6 +69,8 @@ def main() -> None:
     local = run_local(key, sources)
     local_s = time.perf_counter() - t0
     params = sample_parameters(table, args.per_kind, seed=18)
+    if args.kinds:
+        params = params[np.isin(table.kind[params], args.kinds.split(","))]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.dir or tmp)
         t0 = time.perf_counter()

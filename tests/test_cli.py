@@ -194,6 +194,7 @@ HELP_WORDS = {"urdf": (), "info": (), "run": (), "bench": (), "batch": ("--sched
               "demo": ("--quick", "--out", "summary.csv"), "calibrate-strength": ("--specific-tension", "Exit status")}
 HELP_WORDS["export-osim"] = ("--specific-tension", "--out", "Exit status")       # issue 19
 HELP_WORDS["view"] = ("--model", "--html", "--frames", "Exit status")          # issue 17
+HELP_WORDS["sensitivity"] = ("--method", "--scheduler", "--quick", "Exit status")     # issue 18
 
 
 def test_the_help_covers_every_command():

@@ -91,3 +91,15 @@ def test_fit_passive_smoke(capsys):
     (row,) = json.loads(run_script("fit_passive", ["--levels", "C7-T1", "--max-evaluations", "2", "--json"], capsys))
     assert row["levels"] == ["C7-T1"] and row["targets"] == 12 and row["within_after"] <= row["targets"]
     assert set(row["parameters"]) >= {"disc C7-T1 B_flexion", "disc C7-T1 B_axial"}
+
+
+def test_sensitivity_scripts_smoke(capsys):
+    """Issue 18: the acceptance check, the benchmark and the findings, on 1-s holds."""
+    out = json.loads(run_script("sensitivity_check", ["--quick", "--per-kind", "1", "--kinds", "disc_b,segment_mass",
+                                                      "--workers", "0", "--json"], capsys))
+    assert out["sampled"] == 2 and out["compared"] == 2 * 72 and out["disagree_unreported"] == 0
+    assert out["reference_all_parameters_h_one_core"] > 0
+    out = json.loads(run_script("bench_sensitivity", ["--quick", "--block", "1", "--json"], capsys))
+    assert out["parameters"] == 7653 and out["local_s"] > 0 and out["reference_block_parameters"] == 1
+    out = json.loads(run_script("sensitivity_findings", ["--quick", "--json"], capsys))
+    assert out["compression"]["largest"]["S"] >= out["compression"]["largest_tissue"]["S"] > 0

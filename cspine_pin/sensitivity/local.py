@@ -338,7 +338,7 @@ class LocalAnalysis:
         # adjoint weights of the problem data (module docstring)
         alpha_F = g[None, :] * (S @ P.T) - (mu.T * (2.0 * (g - 1.0) + Aty)[None, :] + g[None, :] * (nu @ A))
         alpha_F[:, ~free] = g[None, ~free] * (S @ P[~free].T)
-        terms = self._terms(problem, q, v, activation, data_derivs)
+        terms = self._terms(problem, q, v, activation, data_derivs).pack()
         deriv = terms.dt0 @ S.T + terms.db @ nu.T                              # (P, 24 out)
         deriv += _sparse_rows(terms.dF_p, terms.dF_e, terms.dF, alpha_F.T, n_p)
         # dA and dP entries: (param, element, 24-vector)
@@ -566,36 +566,16 @@ class _Terms:
     def add_A(self, p, e, dA, dP) -> None:
         self._A.append((np.asarray(p), np.asarray(e), np.asarray(dA, float), np.asarray(dP, float)))
 
-    def _cat(self, items, k):
-        return np.concatenate([x[k] for x in items]) if items else np.zeros(0)
+    def pack(self) -> "_Terms":
+        """Concatenate the entries: ``dF_p, dF_e, dF`` and ``dA_p, dA_e, dA, dP`` (arrays over entries)."""
+        def cat(items, k, dtype=float, width=0):
+            x = np.concatenate([it[k] for it in items]).astype(dtype) if items else np.zeros(0, dtype)
+            return x.reshape(-1, width) if width else x
 
-    @property
-    def dF_p(self):
-        return self._cat(self._F, 0).astype(int)
-
-    @property
-    def dF_e(self):
-        return self._cat(self._F, 1).astype(int)
-
-    @property
-    def dF(self):
-        return self._cat(self._F, 2)
-
-    @property
-    def dA_p(self):
-        return self._cat(self._A, 0).astype(int)
-
-    @property
-    def dA_e(self):
-        return self._cat(self._A, 1).astype(int)
-
-    @property
-    def dA(self):
-        return self._cat(self._A, 2).reshape(-1, 24)
-
-    @property
-    def dP(self):
-        return self._cat(self._A, 3).reshape(-1, 24)
+        self.dF_p, self.dF_e, self.dF = cat(self._F, 0, int), cat(self._F, 1, int), cat(self._F, 2)
+        self.dA_p, self.dA_e = cat(self._A, 0, int), cat(self._A, 1, int)
+        self.dA, self.dP = cat(self._A, 2, width=24), cat(self._A, 3, width=24)
+        return self
 
 
 def _sparse_rows(p, e, value, weight, n_p) -> np.ndarray:

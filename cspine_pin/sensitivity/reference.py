@@ -47,6 +47,12 @@ def block_derivatives(key: ModelKey, sources: Sequence[TrialSource], parameters:
     return out, time.perf_counter() - start
 
 
+def _block_task(key: ModelKey, sources: Sequence[TrialSource], parameters: Sequence[int],
+                step: float) -> tuple[int, np.ndarray, float]:
+    values, seconds = block_derivatives(key, sources, parameters, step)
+    return int(parameters[0]), values, seconds
+
+
 def fingerprint(key: ModelKey, sources: Sequence[TrialSource], parameters: Sequence[int], step: float) -> str:
     table = key.perturber().table
     text = json.dumps({"model": repr(key), "trials": [repr(s) for s in sources], "step": step,
@@ -109,14 +115,18 @@ def reference_derivatives(key: ModelKey, sources: Sequence[TrialSource], paramet
             store(b, block, digest, path, values, secs)
     elif pending:
         from distributed import as_completed
-        futures = {client.submit(block_derivatives, key, list(sources), block, step, pure=False): item
-                   for item in pending}
+        # each task says which block it was (the block's first parameter), so that nothing hangs on
+        # looking a finished future up by identity
+        by_first = {item[1][0]: item for item in pending}
+        futures = [client.submit(_block_task, key, list(sources), item[1], step, pure=False) for item in pending]
         try:
-            for future in as_completed(futures):
-                values, secs = future.result()
-                store(*futures[future], values, secs)
+            for _, (first, values, secs) in as_completed(futures, with_results=True):
+                item = by_first[first]
+                if values.shape[0] != len(item[1]):
+                    raise RuntimeError(f"block of parameter {first}: {values.shape[0]} rows for {len(item[1])}")
+                store(*item, values, secs)
         except BaseException:
-            client.cancel(list(futures))
+            client.cancel(futures)
             raise
     report = {"blocks": len(blocks), "computed": len(pending), "reused": reused,
               "seconds_per_parameter": float(np.median(seconds)) if seconds else float("nan")}
