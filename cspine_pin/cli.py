@@ -673,7 +673,8 @@ def _sensitivity(args: argparse.Namespace) -> int:
     print(f"{args.method} analysis in {ds.attrs['seconds']:.1f} s; wrote " + ", ".join(str(p) for p in paths.values()))
     if args.method == "sobol":
         return 0
-    largest = sensitivity.largest_by_parameter(ds.sel(output=[o for o in outputs if o == "compression"] or outputs))
+    largest = sensitivity.largest_by_parameter(ds, output=sensitivity.figure_output(ds))
+    print(f"largest |S_p| of the median {sensitivity.figure_output(ds)}:")
     for name, value in largest.head(5).items():
         print(f"  {value:9.4f}  {name}")
     undefined = int(np.sum(np.isnan(ds["derivative"]).all("parameter")))

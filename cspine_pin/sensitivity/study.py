@@ -164,15 +164,29 @@ def top_table(ds: xr.Dataset, n: int = 100, variable: str = "coefficient") -> pd
     return frame.reset_index(drop=True)
 
 
-def largest_by_parameter(ds: xr.Dataset, variable: str = "coefficient") -> pd.Series:
-    """Per parameter, the largest |coefficient| over outputs, levels and trials, descending."""
-    values = np.abs(ds[variable]).max(dim=("output", "level", "trial"), skipna=True)
+#: medians smaller than this (N) are left out of the rankings: S_p = ∂C/∂p · p / C grows without bound as C → 0
+MIN_MEDIAN_N = 10.0
+
+
+def figure_output(ds: xr.Dataset) -> str:
+    """The output the figures rank: compression when it is in the result (the thesis's), else the first."""
+    outputs = [str(o) for o in ds["output"].values]
+    return "compression" if "compression" in outputs else outputs[0]
+
+
+def largest_by_parameter(ds: xr.Dataset, variable: str = "coefficient", output: str | None = None) -> pd.Series:
+    """Per parameter, the largest |coefficient| over levels and trials (and outputs, unless one is named), of
+    the medians of at least :data:`MIN_MEDIAN_N` in magnitude; descending."""
+    if output is not None:
+        ds = ds.sel(output=[output])
+    big = np.abs(ds["median_N"]) >= MIN_MEDIAN_N
+    values = np.abs(ds[variable]).where(big).max(dim=("output", "level", "trial"), skipna=True)
     return values.to_series().dropna().sort_values(ascending=False)
 
 
-def grouped_totals(ds: xr.Dataset, variable: str = "coefficient") -> pd.DataFrame:
+def grouped_totals(ds: xr.Dataset, variable: str = "coefficient", output: str | None = None) -> pd.DataFrame:
     """Per kind: parameters, largest |coefficient|, and the sum over its parameters of each one's largest."""
-    largest = largest_by_parameter(ds, variable)
+    largest = largest_by_parameter(ds, variable, output)
     kinds = pd.Series(ds["kind"].values, index=ds["parameter"].values)
     frame = pd.DataFrame({"largest": largest, "kind": kinds.loc[largest.index]})
     out = frame.groupby("kind")["largest"].agg(parameters="size", largest="max", total="sum")
@@ -197,17 +211,18 @@ def write(ds: xr.Dataset, out_dir: Path) -> dict[str, Path]:
         write_atomically(out / "sobol.png", lambda p: _sobol_figure(ds, p), suffix=".png")
         paths["figure"] = out / "sobol.png"
         return paths
-    largest = largest_by_parameter(ds)
+    output = figure_output(ds)
+    largest = largest_by_parameter(ds, output=output)
     geometric = pd.Series(np.isin(ds["kind"].values, GEOMETRIC_KINDS), index=ds["parameter"].values)
-    write_atomically(paths["largest"], lambda p: _bars(largest.head(30), "The 30 largest |S_p| (Figure 4.12)", p),
-                     suffix=".png")
+    label = f"{output}, over levels and trials"
+    write_atomically(paths["largest"], lambda p: _bars(largest.head(30), f"The 30 largest |S_p| (Figure 4.12): {label}",
+                                                       p), suffix=".png")
     non_geo = largest[~geometric.loc[largest.index].values]
-    write_atomically(paths["non_geometric"],
-                     lambda p: _bars(non_geo.head(30), "The 30 largest non-geometric |S_p| (Figure 4.13)", p),
-                     suffix=".png")
-    totals = grouped_totals(ds)
-    write_atomically(paths["grouped"], lambda p: _bars(totals["largest"], "Largest |S_p| per parameter kind", p),
-                     suffix=".png")
+    write_atomically(paths["non_geometric"], lambda p: _bars(
+        non_geo.head(30), f"The 30 largest non-geometric |S_p| (Figure 4.13): {label}", p), suffix=".png")
+    totals = grouped_totals(ds, output=output)
+    write_atomically(paths["grouped"], lambda p: _bars(totals["largest"], f"Largest |S_p| per parameter kind: {label}",
+                                                       p), suffix=".png")
     return paths
 
 
@@ -219,7 +234,7 @@ def _bars(series: pd.Series, title: str, path: str) -> None:
     ax.barh(np.arange(len(series))[::-1], series.values, color="#4477aa")
     ax.set_yticks(np.arange(len(series))[::-1])
     ax.set_yticklabels([str(s)[:70] for s in series.index], fontsize=6)
-    ax.set_xlabel("largest |S_p| over outputs, levels and trials (eq 4.1)")
+    ax.set_xlabel("largest |S_p| (eq 4.1; medians of at least 10 N)")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, format="png", dpi=120)
