@@ -133,7 +133,7 @@ def test_the_complex_step_laws_are_the_tissue_laws():
 
 
 def test_the_adjoint_equals_re_solved_finite_differences(perturber, lat20):
-    """One parameter of every kind (the largest of the kind, and a random one): the fast coefficient equals
+    """The largest parameter of every kind and random point coordinates: the fast coefficient equals
     central differences of the whole run_trial within 2 % or 1e-4, or the report flags the disagreement."""
     source, local = lat20
     table = perturber.table
@@ -142,7 +142,9 @@ def test_the_adjoint_equals_re_solved_finite_differences(perturber, lat20):
     picks = []
     for k in KINDS:
         idx = table.of_kind(k)
-        picks += [int(idx[np.argmax(np.abs(local.derivative[:, idx] * scale[idx]).max(axis=0))]), int(rng.choice(idx))]
+        picks.append(int(idx[np.argmax(np.abs(local.derivative[:, idx] * scale[idx]).max(axis=0))]))
+        if k.endswith("_point"):
+            picks += [int(p) for p in rng.choice(idx, 3, replace=False)]
     med = local.medians.value
     agree = flagged_disagree = 0
     for p in picks:

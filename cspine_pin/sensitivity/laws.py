@@ -25,8 +25,9 @@ def _positive(x: np.ndarray) -> np.ndarray:
 
 
 def hill_total_N(activation, length_m, velocity_m_s, rest_length_m, f_max_N, k_pe, l_max, s_k, l_opt, v_max, a_f,
-                 alpha) -> np.ndarray:
-    """F_active + F_passive of ``tissues.muscle_force_N`` (eq 3.14-3.17), complex-safe."""
+                 alpha, passive_weight=1.0) -> np.ndarray:
+    """F_active + passive_weight · F_passive of ``tissues.muscle_force_N`` (eq 3.14-3.17), complex-safe
+    (``passive_weight`` 0 for an element the evaluator gives no passive force)."""
     l_norm = length_m / rest_length_m
     x = -velocity_m_s / rest_length_m / v_max
     f_l = np.exp(-s_k * (l_norm - l_opt) ** 2)
@@ -36,7 +37,7 @@ def hill_total_N(activation, length_m, velocity_m_s, rest_length_m, f_max_N, k_p
     eccentric = (1.0 - xe * alpha / beta) / (1.0 - xe / beta)
     f_v = np.where(np.real(x) >= 0.0, concentric, eccentric)
     passive = np.expm1(k_pe * _positive(l_norm - 1.0) / l_max) / np.expm1(k_pe)
-    return f_max_N * (activation * f_l * f_v + passive)
+    return f_max_N * (activation * f_l * f_v + passive_weight * passive)
 
 
 def ligament_force_N(length_m, slack_length_m, k_N_mm, sigma_mm, mu_mm, a_force, a_disp, n) -> np.ndarray:

@@ -407,7 +407,9 @@ class LocalAnalysis:
         hill = a.hill
         mus = a.muscles
         shape = [np.broadcast_to(np.asarray(getattr(hill, f), float), (n_m,)) for f in HILL_SHAPE]
-        args = [activation, length[:n_m], vel[:n_m], rest[:n_m], mus.element_f_max_N, *shape]
+        # the evaluator's passive weights where it has them (muscles without a passive force: 0)
+        passive = getattr(self.evaluator, "passive_mask", np.ones(n_m))
+        args = [activation, length[:n_m], vel[:n_m], rest[:n_m], mus.element_f_max_N, *shape, passive]
         d_l, d_v, d_r, d_f, *d_shape = laws.partials(laws.hill_total_N, args, range(1, 12))
         lig = a.ligaments.law
         lsl = slice(n_m, a.paths.n_paths)
@@ -418,8 +420,8 @@ class LocalAnalysis:
         # --- points (analytic) ---
         dl, dJ = self.geometry.at(q)
         slot_e = pts.slot_element
-        # d(rest)/dp: the neutral length's, × 1.05 for a ligament's slack (parameters module)
-        neutral_ratio = np.r_[np.ones(n_m), np.full(a.n_ligament_elements, 1.05)]
+        # d(rest)/dp: the neutral length's, times a ligament's slack factor (parameters module)
+        neutral_ratio = np.r_[np.ones(n_m), lig.slack_length_m / rest[n_m:]]
         for kind, is_muscle in (("muscle_point", True), ("ligament_point", False)):
             pidx = table.of_kind(kind)
             if not len(pidx) or kind in self.data_kinds:

@@ -25,8 +25,8 @@ segment_mass, _com,       Table 3.1 (kg, m, kg·m²; T1, the fixed root, loads  
 _inertia                  no level and is left out)                             axis / component
 ========================  ====================================================  ======================
 
-Rest and slack lengths are derived from the points in the model (the element's neutral length, ×
-1.05 for a ligament): moving a point moves them in proportion, ℓ₀ = (ℓ₀,param / ℓ₀,base) ·
+Rest and slack lengths are derived from the points in the model (the element's neutral length, times
+a ligament's slack factor): moving a point moves them in proportion, ℓ₀ = (ℓ₀,param / ℓ₀,base) ·
 ℓ_neutral(points), so that at the base points the slack parameter is the slack length itself and
 every parameter is an independent input.  Moving a centre of rotation keeps the bones where they
 are in the neutral posture: the level's joint moves by δ (inferior frame) and everything fixed in
@@ -313,7 +313,8 @@ class Perturber:
             ratio = np.ones(a.paths.n_paths)
         slack = np.r_[self._kind(values, "muscle_slack"), self._kind(values, "ligament_slack")]
         rest = slack * ratio                    # ℓ₀ in proportion to the neutral length (module docstring)
-        out.rest_length_m = np.r_[rest[:n_m], rest[n_m:] / 1.05]
+        # a muscle's rest length is its slack length; a ligament's rest_length_m stays its neutral length
+        out.rest_length_m = np.r_[rest[:n_m], a.rest_length_m[n_m:] * ratio[n_m:]]
         mus = a.muscles
         pcsa = self._kind(values, "muscle_pcsa")
         sigma = self._kind(values, "muscle_sigma_max")
