@@ -1,12 +1,13 @@
 """The fast local coefficients against the thesis's finite differences (issue 18's acceptance).
 
 On the synthetic subject's three thesis trials, a random sample of K parameters of every kind
-(K = 9: 216 parameters of the 24 kinds) is differentiated both ways: ``run_local`` (every parameter)
+(K = 9: 215 parameters of the 24 kinds, the 8 segment masses all) is differentiated both ways: ``run_local`` (every parameter)
 and ``run_reference`` (central differences of the whole run_trial on a Dask LocalCluster).  Each
 (parameter, output, level, trial) agrees when the normalised coefficients (∂C/∂p · scale / C) are
 within 2 % relative or 1e-4 absolute; a disagreement is "reported" when the local analysis flagged
 it (an active-set change or a median that may switch frames within the reference's step), else it
-is a failure.  Also prints the reference's seconds per parameter and its extrapolation to every
+is a failure; the same over the outputs whose median is at least 10 N (S_p grows without bound as
+C → 0, and the rankings leave smaller medians out).  Also prints the reference's seconds per parameter and its extrapolation to every
 parameter.
 
     python scripts/sensitivity_check.py [--per-kind 9] [--workers 2] [--quick] [--kinds K,...] [--json] [--dir DIR]
@@ -25,13 +26,15 @@ import numpy as np
 
 from cspine_pin.sensitivity.cases import model_key, thesis_sources
 from cspine_pin.sensitivity.reference import client_for
-from cspine_pin.sensitivity.study import run_local, run_reference, sample_parameters
+from cspine_pin.sensitivity.study import MIN_MEDIAN_N, run_local, run_reference, sample_parameters
 
 
-def compare(local, reference, rel=0.02, absolute=1e-4) -> dict:
+def compare(local, reference, rel=0.02, absolute=1e-4, min_median_N=0.0) -> dict:
+    """Agreement of the normalised coefficients, over the outputs whose |median| is at least ``min_median_N``."""
     loc = local.sel(parameter=reference["parameter"])
     a, b = loc["normalised"].values, reference["normalised"].values
-    finite = np.isfinite(a) & np.isfinite(b)
+    big = np.abs(reference["median_N"].values)[None] >= min_median_N
+    finite = np.isfinite(a) & np.isfinite(b) & big
     err = np.abs(a - b)
     ok = finite & ((err <= rel * np.abs(b)) | (err <= absolute))
     flagged = (loc["active_set_change"].values | loc["median_switch"].values)
@@ -88,7 +91,8 @@ def main() -> None:
               "local_s": local_s, "reference_s": reference_s, "workers": args.workers,
               "reference_s_per_parameter_one_core": per_parameter,
               "reference_all_parameters_h_one_core": per_parameter * len(table) / 3600.0,
-              **compare(local, reference)}
+              **compare(local, reference),
+              f"medians_of_{MIN_MEDIAN_N:g}_N_or_more": compare(local, reference, min_median_N=MIN_MEDIAN_N)}
     if args.json:
         print(json.dumps(result, indent=1))
         return
@@ -101,6 +105,11 @@ def main() -> None:
     for k, v in result["per_kind"].items():
         print(f"  {k:22s} {v}")
     for w in result["worst_unreported"]:
+        print("  unreported:", w)
+    big = result[f"medians_of_{MIN_MEDIAN_N:g}_N_or_more"]
+    print(f"outputs whose |median| >= {MIN_MEDIAN_N:g} N (those the rankings use): compared {big['compared']}: agree "
+          f"{big['agree']}, disagree where reported {big['disagree_reported']}, unreported {big['disagree_unreported']}")
+    for w in big["worst_unreported"]:
         print("  unreported:", w)
 
 
