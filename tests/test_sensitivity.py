@@ -9,11 +9,10 @@ import pytest
 from cspine_pin.anatomy import tissues
 from cspine_pin.cli import main
 from cspine_pin.exceptions import InvalidInputError
-from cspine_pin.model import NeckModel
 from cspine_pin.sensitivity import laws
 from cspine_pin.sensitivity.cases import ModelKey, TrialSource, hold_medians
 from cspine_pin.sensitivity.local import REPORT_STEP, LocalAnalysis, _PointGeometry, parameter_scale
-from cspine_pin.sensitivity.parameters import KINDS, Perturber
+from cspine_pin.sensitivity.parameters import KINDS
 from cspine_pin.sensitivity.reference import reference_derivatives
 from cspine_pin.sensitivity.sobol import Group, Ishigami, parse_groups, sobol_indices
 from cspine_pin.sensitivity.study import check_selection

@@ -310,9 +310,8 @@ class LocalAnalysis:
     def _frame(self, problem, gain, q, v, activation, data_derivs) -> tuple[np.ndarray, np.ndarray]:
         """(24, parameters) derivatives of the frame's loads, and the parameters whose reference step
         changes its active set."""
-        ev, a, table = self.evaluator, self.anatomy, self.table
-        n_m, n_p = self.n_m, len(table)
-        A, F, b = problem.A_muscle, problem.force_N, problem.b_Nm
+        n_p = len(self.table)
+        A, F = problem.A_muscle, problem.force_N
         P = problem.P_muscle                                                   # (m, 24)
         g = np.asarray(gain, dtype=float)
         free = g > 1e-7 * (1.0 + np.abs(g))
@@ -490,8 +489,7 @@ class LocalAnalysis:
         rot_pos = {int(k): i for i, k in enumerate(self.rot)}
         disc_rows = np.array([[rot_pos[int(k)] for k in row] for row in a.disc_index])     # (discs, 3)
         for j, dM in enumerate(laws.partials(laws.disc_moment_Nm, dargs, range(1, 9))):
-            ab, d = ("a", "b")[j // 4], DISC_DIRECTIONS[j % 4]
-            kind = f"disc_{ab}"
+            kind = f"disc_{('a', 'b')[j // 4]}"
             if kind in self.data_kinds:
                 continue
             pidx = table.of_kind(kind)
