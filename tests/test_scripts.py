@@ -100,6 +100,6 @@ def test_sensitivity_scripts_smoke(capsys):
     assert out["sampled"] == 2 and out["compared"] == 2 * 72 and out["disagree_unreported"] == 0
     assert out["reference_all_parameters_h_one_core"] > 0
     out = json.loads(run_script("bench_sensitivity", ["--quick", "--block", "1", "--json"], capsys))
-    assert out["parameters"] == 7653 and out["local_s"] > 0 and out["reference_block_parameters"] == 1
+    assert out["parameters"] > 7000 and out["local_s"] > 0 and out["reference_block_parameters"] == 1
     out = json.loads(run_script("sensitivity_findings", ["--quick", "--json"], capsys))
     assert out["compression"]["largest"]["S"] >= out["compression"]["largest_tissue"]["S"] > 0

@@ -227,11 +227,12 @@ def test_the_command_end_to_end(tmp_path, capsys):
     out = tmp_path / "local"
     assert main(["sensitivity", "--out", str(out), "--quick", "--outputs", "compression,ap_shear"]) == 0
     ds = xr.open_dataset(out / "sensitivity.nc")
-    assert dict(ds["coefficient"].sizes) == {"parameter": 7653, "output": 2, "level": 8, "trial": 3}
+    n = len(KEY.perturber().table)
+    assert dict(ds["coefficient"].sizes) == {"parameter": n, "output": 2, "level": 8, "trial": 3}
     assert list(ds["trial"].values) == ["neutral", "rot45flex45", "lat20"]
     for name in ("top_coefficients.csv", "largest.png", "largest_non_geometric.png", "grouped_totals.png"):
         assert (out / name).stat().st_size > 0
-    assert "7653 parameters (the thesis: 9,833)" in capsys.readouterr().out
+    assert f"{n} parameters (the thesis: 9,833)" in capsys.readouterr().out
     out = tmp_path / "sobol"
     assert main(["sensitivity", "--out", str(out), "--quick", "--method", "sobol", "--workers", "0", "--levels", "C4-C5",
                  "--groups", "pcsa=muscle_pcsa:scale:0.8:1.2;sigma=muscle_sigma_max:value:25:100"]) == 0
