@@ -672,8 +672,9 @@ def _sensitivity(args: argparse.Namespace) -> int:
     paths = sensitivity.write(ds, Path(args.out))
     print(f"{args.method} analysis in {ds.attrs['seconds']:.1f} s; wrote " + ", ".join(str(p) for p in paths.values()))
     if args.method == "reference":
+        per = ds.attrs["blocks_seconds_per_parameter"]
         print(f"reference blocks: {ds.attrs['blocks_computed']} computed, {ds.attrs['blocks_reused']} reused from "
-              f"{Path(args.out) / 'reference'}; {ds.attrs['blocks_seconds_per_parameter']:.2f} s per parameter")
+              f"{Path(args.out) / 'reference'}" + (f"; {per:.2f} s per parameter on a worker" if per == per else ""))
     if args.method == "sobol":
         return 0
     largest = sensitivity.largest_by_parameter(ds, output=sensitivity.figure_output(ds))
