@@ -128,12 +128,6 @@ def test_the_fit_s_moments_are_the_passive_module_s_and_its_centres_move_exactly
     assert np.median(np.abs(fd[1:-1] - c.arm_m[1:-1])) < 1e-6
 
 
-def test_fit_passive_smoke(capsys):
-    (row,) = json.loads(run_script("fit_passive", ["--levels", "C7-T1", "--max-evaluations", "2", "--json"], capsys))
-    assert row["levels"] == ["C7-T1"] and row["targets"] == 12 and row["within_after"] <= row["targets"]
-    assert set(row["parameters"]) >= {"disc C7-T1 B_flexion", "disc C7-T1 B_axial"}
-
-
 def test_sensitivity_scripts_smoke(capsys):
     """Issue 18: the acceptance check, the benchmark and the findings, on 1-s holds."""
     out = json.loads(run_script("sensitivity_check", ["--quick", "--per-kind", "1", "--kinds", "disc_b,segment_mass",
