@@ -14,6 +14,7 @@ import psutil
 import pytest
 
 from cspine_pin.cli import main
+from processes import AS_FROM_A_TERMINAL
 from cspine_pin.files import check_output
 
 
@@ -90,6 +91,7 @@ def _interrupted_in_one_line(code: str, command: str) -> None:
     """Run ``code`` (which interrupts itself) in a fresh interpreter: exit 130, "cspine COMMAND: interrupted"
     last on stderr, no traceback."""
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                          **AS_FROM_A_TERMINAL,
                           env={**os.environ, "PYTHONWARNINGS": "ignore"})
     assert proc.returncode == 130, (proc.stdout[-2000:], proc.stderr[-2000:])
     assert proc.stderr.strip().splitlines()[-1] == f"cspine {command}: interrupted" and "Traceback" not in proc.stderr
@@ -107,7 +109,7 @@ def _batch_in_its_own_group(tmp_path, n_trials=4, frames=100):
     manifest.write_text("trial,c3d\n" + "".join(f"t{i},t{i}.c3d\n" for i in range(n_trials)))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "cspine_pin.cli", "batch", str(manifest), "--out", str(out),
-                             "--workers", "2"], start_new_session=True, text=True,
+                             "--workers", "2"], start_new_session=True, text=True, **AS_FROM_A_TERMINAL,
                             env={**os.environ, **ONE_THREAD_ENV, "PYTHONWARNINGS": "ignore"},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     return proc, manifest, out

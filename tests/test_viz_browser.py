@@ -25,6 +25,7 @@ from cspine_pin.viz import export_result_html
 from cspine_pin.viz.colour import ColourScale
 
 from browser import Browser, chromium_path
+from processes import AS_FROM_A_TERMINAL
 
 WIDTH, HEIGHT = 1000, 800
 SCENE = "viewer.scene_tree.find(['meshcat', 'cspine', {}])"
@@ -129,7 +130,7 @@ def test_live_server(browser, result, tmp_path):
     path = tmp_path / "result.nc"
     result.to_netcdf(path)
     proc = subprocess.Popen([sys.executable, "-m", "cspine_pin.cli", "view", str(path)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, **AS_FROM_A_TERMINAL)
     try:
         url = None
         deadline = time.monotonic() + 60
