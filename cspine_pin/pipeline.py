@@ -112,8 +112,7 @@ class NeckEvaluator:
         self.ligament_slice = a.ligament_slice()
         self.rest_length_m = a.rest_length_m[self.muscle_slice]
         self.f_max = a.muscles.element_f_max_N
-        passive = a.muscles.element_passive
-        self.passive_mask = np.ones(len(self.f_max)) if passive is None else passive.astype(float)
+        self.passive_mask = a.muscles.element_passive.astype(float)
         self.path_data = a.paths.create_data()
 
     def element_activation(self, muscles: Sequence[str], sides: Sequence[str], activation: np.ndarray) -> np.ndarray:

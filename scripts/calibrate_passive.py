@@ -59,12 +59,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import yaml
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
+from scipy.spatial.transform import Rotation
 
 from cspine_pin.anatomy import Anatomy
-from cspine_pin.anatomy.anatomy import CALIBRATION_FILE, DISC_DIRECTIONS, THESIS_SLACK_FACTOR
+from cspine_pin.anatomy.anatomy import (CALIBRATION_FILE, DISC_DIRECTIONS, SEGMENT_JOINT, THESIS_SLACK_FACTOR,
+                                        landmarks_mm)
 from cspine_pin.anatomy.passive import DIRECTIONS, IN_VITRO_ROM, MOTIONS
 from cspine_pin.anatomy.tissues import ligament_curve_N
 from cspine_pin.files import write_atomically
@@ -126,8 +129,6 @@ _AXES = {"flexion": np.array([0.0, 1.0, 0.0]), "lateral_bending": np.array([-1.0
 
 def centre_offsets_m(anat: Anatomy, levels: tuple[str, ...]) -> dict[str, np.ndarray]:
     """Each level's anatomical centre (ANATOMICAL_CENTRES) minus its model centre, in its joint frame, m."""
-    import pinocchio as pin
-    from cspine_pin.anatomy.anatomy import SEGMENT_JOINT, landmarks_mm
     neck = anat.neck
     data = neck.model.createData()
     pin.forwardKinematics(neck.model, data, neck.neutral())
@@ -155,7 +156,6 @@ class PassiveFit:
         if split not in SPLITS:
             raise ValueError(f"split must be one of {', '.join(SPLITS)}")
         self.anat = anat
-        self.split = split
         self.split_targets = SPLITS[split]
         self.offsets = dict(centre_offsets_m or {})
         lig = anat.ligaments
@@ -200,7 +200,6 @@ class PassiveFit:
         lig = anat.ligament_slice()
         trans = [anat.neck.dof_index(level, d) for d in ("ap_shear", "ml_shear", "compression")]
         if level in self.offsets:
-            from scipy.spatial.transform import Rotation
             axis, r = _AXES[dof], self.offsets[level]
             rot = Rotation.from_rotvec(theta[:, None] * axis).as_matrix()
             q[:, trans] = r - rot @ r

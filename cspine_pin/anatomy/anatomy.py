@@ -138,7 +138,7 @@ class MuscleTable:
     element_levels: tuple[tuple[str, ...], ...]
     specific_tension_N_cm2: np.ndarray
     flexor: np.ndarray
-    element_passive: np.ndarray | None = None
+    element_passive: np.ndarray
 
     @property
     def n_elements(self) -> int:

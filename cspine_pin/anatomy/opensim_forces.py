@@ -138,7 +138,7 @@ def muscle_elements(anatomy: "Anatomy") -> list[ET.Element]:
         sub(muscle, "ignore_tendon_compliance", "true")
         sub(muscle, "ignore_activation_dynamics", "true")
         for curve, expression in curves.items():
-            if curve == "passive_force_length_curve" and passive is not None and not passive[e]:
+            if curve == "passive_force_length_curve" and not passive[e]:
                 expression = "0*x"                  # the hyoid muscles' (anatomy.NO_PASSIVE_GROUPS)
             _function(muscle, curve, expression)
         out.append(muscle)

@@ -406,8 +406,8 @@ class LocalAnalysis:
         hill = a.hill
         mus = a.muscles
         shape = [np.broadcast_to(np.asarray(getattr(hill, f), float), (n_m,)) for f in HILL_SHAPE]
-        # the evaluator's passive weights where it has them (muscles without a passive force: 0)
-        passive = getattr(self.evaluator, "passive_mask", np.ones(n_m))
+        # the evaluator's passive weights (muscles without a passive force: 0, anatomy.NO_PASSIVE_GROUPS)
+        passive = self.evaluator.passive_mask
         args = [activation, length[:n_m], vel[:n_m], rest[:n_m], mus.element_f_max_N, *shape, passive]
         d_l, d_v, d_r, d_f, *d_shape = laws.partials(laws.hill_total_N, args, range(1, 12))
         lig = a.ligaments.law
