@@ -385,14 +385,13 @@ def package_checks(table: dict) -> list[str]:
     problems = []
     anat = Anatomy(NeckModel.build())
     summary = {m["name"]: m["moment_arm_mm"] for m in muscle_summary(anat) if m["side"] == "left"}
-    n_elements = {m["name"]: len(m["elements"]) for m in Dataset().muscles}
     worst = 0.0
     for name, arms in summary.items():
         for lvl, v in arms.items():
-            mean, _, n = table[name][lvl][1], None, table[name][lvl][2]
-            # muscle_summary averages over all the muscle's elements, ours over those crossing the level.
-            scale = n / n_elements[name]
-            worst = max(worst, max(abs(v[dof] - scale * mean[k]) for k, dof in enumerate(DOFS)))
+            # both are means over the elements that cross the level (muscle_summary's PCSA-weighted,
+            # and a muscle's elements share its PCSA equally)
+            mean = table[name][lvl][1]
+            worst = max(worst, max(abs(v[dof] - mean[k]) for k, dof in enumerate(DOFS)))
     print(f"\n== cspine_pin cross-check: largest difference of tendon-excursion and r x u arms {worst:.2e} mm ==")
     if worst > 1e-3:
         problems.append(f"tendon-excursion moment arms differ from r x u by {worst:.3g} mm")

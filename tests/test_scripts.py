@@ -220,3 +220,22 @@ def test_sensitivity_check_counts_what_a_finer_reference_resolves():
     assert check.compare(local, reference)["disagree_unreported"] == 2
     assert check.resolved_by_finer(local, reference, finer) == (2, 1)
     assert check.resolved_by_finer(local, reference, finer, min_median_N=1000.0) == (0, 0)
+
+
+def test_check_muscles_finds_no_problem_and_its_arms_are_the_package_s(capsys):
+    """The authoring check's own r x u moment arms against the package's tendon excursions: both are
+    means over the elements crossing a level (a stale rescaling reported 45 mm differences here)."""
+    spec = importlib.util.spec_from_file_location("check_muscles", SCRIPTS / "check_muscles.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["check_muscles"] = module
+    spec.loader.exec_module(module)
+    old = sys.argv
+    sys.argv = ["check_muscles", "--quiet"]
+    try:
+        code = module.main()
+    finally:
+        sys.argv = old
+    out = capsys.readouterr().out
+    assert "== 0 action mismatches, 0 other problems ==" in out and code == 0
+    worst = float(out.split("largest difference of tendon-excursion and r x u arms ")[1].split()[0])
+    assert worst < 1e-3
