@@ -18,7 +18,10 @@ nothing here is used by the tool):
 * ``coupled bending``: head rotation coupled with contralateral lateral bending at C0-C1 (4.1°) and
   C1-C2 (3.8°), per 50° of head rotation, as Ishii et al. 2004 (Spine 29:E139) measured in vivo, with
   ipsilateral bending of the same sum below C2, shared by Table 3.2's lateral-bending coefficients (so
-  that the head's lateral bending stays as measured).
+  that the head's lateral bending stays as measured);
+* ``coupled bending + extension``: the same, and the coupled extension Ishii et al. 2004 measured with the
+  rotation at C0-C1 (13.3°) and C1-C2 (6.9°), balanced by flexion of the same sum below C2 shared by
+  Table 3.2's flexion coefficients (so that the head's flexion stays as measured).
 
     python scripts/rotation_limits.py [--helmet none] [--seed 0] [--json]
 """
@@ -40,20 +43,35 @@ POSTURES = {"rot45": (0.0, 0.0, 45.0), "rot45ext30": (-30.0, 0.0, 45.0), "rot45f
             "rot60": (0.0, 0.0, 60.0)}
 #: Ishii et al. 2004: coupled contralateral lateral bending at C0-C1 and C1-C2 (degrees) in their rotation
 ISHII_2004_BENDING_DEG = (4.1, 3.8)
+#: Ishii et al. 2004: coupled extension at C0-C1 and C1-C2 (degrees) in their rotation
+ISHII_2004_EXTENSION_DEG = (13.3, 6.9)
 #: the head rotation those were measured over (degrees), taken as 50° here (a stated assumption)
 ISHII_2004_ROTATION_DEG = 50.0
 DIRECTIONS = ("flexion", "lateral bending", "axial rotation")
 
 
-def coupled_bending(model) -> np.ndarray:
-    """(8,) lateral bending per unit of head axial rotation (rad/rad): contralateral at C0-C1 and C1-C2
-    (Ishii et al. 2004), ipsilateral below in proportion to Table 3.2's lateral-bending column, summing to 0."""
-    coefficient = model.partition_coefficients[:, 1].copy()
+def coupled(model, column: int, upper_deg: tuple[float, float]) -> np.ndarray:
+    """(8,) rotation about Table 3.2's ``column`` per unit of head axial rotation (rad/rad): −upper_deg at
+    C0-C1 and C1-C2 (Ishii et al. 2004, per :data:`ISHII_2004_ROTATION_DEG`), the opposite sum below in
+    proportion to Table 3.2's coefficients of that column, so the levels sum to 0."""
+    coefficient = model.partition_coefficients[:, column].copy()
     coefficient[:2] = 0.0
-    upper = np.array(ISHII_2004_BENDING_DEG) / ISHII_2004_ROTATION_DEG
+    upper = np.array(upper_deg) / ISHII_2004_ROTATION_DEG
     out = coefficient / coefficient.sum() * upper.sum()
     out[:2] = -upper
     return out
+
+
+def coupled_bending(model) -> np.ndarray:
+    """(8,) lateral bending per unit of head axial rotation (rad/rad): contralateral at C0-C1 and C1-C2
+    (Ishii et al. 2004), ipsilateral below in proportion to Table 3.2's lateral-bending column, summing to 0."""
+    return coupled(model, 1, ISHII_2004_BENDING_DEG)
+
+
+def coupled_extension(model) -> np.ndarray:
+    """(8,) flexion per unit of |head axial rotation| (rad/rad): extension at C0-C1 and C1-C2 (Ishii et
+    al. 2004), flexion below in proportion to Table 3.2's flexion column, summing to 0."""
+    return coupled(model, 0, ISHII_2004_EXTENSION_DEG)
 
 
 def variants(subject, helmet: str, angles: tuple[float, float, float]) -> dict[str, np.ndarray]:
@@ -66,7 +84,9 @@ def variants(subject, helmet: str, angles: tuple[float, float, float]) -> dict[s
     q = partition(model, np.radians([angles]))
     q[0, model.rotational_index[:, 1]] += coupled_bending(model) * np.radians(angles[2])
     zero = np.zeros_like(q)
-    coupled = truth.models.problems(helmet, q, zero, zero, thorax)
+    bending = truth.models.problems(helmet, q, zero, zero, thorax)
+    q[0, model.rotational_index[:, 0]] += coupled_extension(model) * np.radians(abs(angles[2]))
+    both = truth.models.problems(helmet, q, zero, zero, thorax)
     return {
         "baseline": truth.shortfall_Nm(problem),
         "f_L = 1": truth.shortfall_Nm(dataclasses.replace(problem, force_active_N=problem.f_max_N[None].copy())),
@@ -75,7 +95,8 @@ def variants(subject, helmet: str, angles: tuple[float, float, float]) -> dict[s
         "sigma_max 50": truth.shortfall_Nm(dataclasses.replace(problem, force_active_N=problem.force_active_N * scale,
                                                              force_passive_N=problem.force_passive_N * scale,
                                                              f_max_N=problem.f_max_N * scale)),
-        "coupled bending": truth.shortfall_Nm(coupled),
+        "coupled bending": truth.shortfall_Nm(bending),
+        "coupled bending + extension": truth.shortfall_Nm(both),
     }
 
 

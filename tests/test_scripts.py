@@ -172,7 +172,7 @@ def test_rotation_limits_smoke(capsys):
         r = subject.hold_shortfall_Nm(angles)
         assert out["postures"][name]["baseline"]["Nm"] == pytest.approx(np.abs(r).max(), abs=1e-3)
     assert set(out["postures"]["rot60"]) == {"baseline", "f_L = 1", "no muscle passive", "neutral moment arms",
-                                             "sigma_max 50", "coupled bending"}
+                                             "sigma_max 50", "coupled bending", "coupled bending + extension"}
     assert out["postures"]["rot45"]["baseline"]["Nm"] == 0.0
     # the README's diagnosis: the muscles' moment arms at the posture limit the three postures not held
     for name in ("rot45ext30", "rot45flex45", "rot60"):
@@ -180,6 +180,10 @@ def test_rotation_limits_smoke(capsys):
         assert rows["baseline"]["Nm"] > 0.1 and rows["neutral moment arms"]["Nm"] == 0.0, (name, rows)
         assert rows["f_L = 1"]["Nm"] > 0.1, (name, rows)           # force-length is not what limits
     assert out["postures"]["rot60"]["sigma_max 50"]["Nm"] > out["postures"]["rot60"]["baseline"]["Nm"]
+    # Ishii et al. 2004's coupled extension at C0-C2 (13.3° and 6.9°) makes every rotated posture worse
+    for name in ("rot45ext30", "rot45flex45", "rot60"):
+        rows = out["postures"][name]
+        assert rows["coupled bending + extension"]["Nm"] > max(rows["baseline"]["Nm"], rows["coupled bending"]["Nm"])
 
 
 def test_upper_centres_decides_for_the_thesis_point(capsys):
