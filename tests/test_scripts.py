@@ -11,18 +11,27 @@ import pytest
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
-def run_script(name, argv, capsys):
+def load_script(name):
+    """scripts/<name>.py as a module."""
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module                    # a script's dataclasses look their module up there
     spec.loader.exec_module(module)
+    return module
+
+
+def run_script(name, argv, capsys):
+    """The script's output; its exit code (what ``main()`` returns, as ``sys.exit`` takes it) must be 0."""
+    module = load_script(name)
     old = sys.argv
     sys.argv = [name, *argv]
     try:
-        module.main()
+        code = module.main()
     finally:
         sys.argv = old
-    return capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert code in (None, 0), f"{name} exited {code}:\n{out[-2000:]}"
+    return out
 
 
 def test_bench_paths_smoke(capsys):
@@ -71,9 +80,7 @@ def test_passive_neck_smoke(capsys, tmp_path):
 
 
 def test_mvc_validation_smoke():
-    spec = importlib.util.spec_from_file_location("mvc_validation", SCRIPTS / "mvc_validation.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("mvc_validation")
     # the literature's values solved from §4.3.2's ratio and difference pairs
     assert module.CHOI_COMPRESSION_N["extension"] == pytest.approx(1740.0)
     assert module.THESIS_COMPRESSION_N["extension"] - module.CHOI_COMPRESSION_N["extension"] == pytest.approx(348.0)
@@ -200,12 +207,8 @@ def test_upper_centres_decides_for_the_thesis_point(capsys):
 def test_sensitivity_check_counts_what_a_finer_reference_resolves():
     """The check's refinement: an unflagged disagreement the finer reference agrees with is the reference's
     truncation; one it does not is left unexplained; a flagged one is not counted."""
-    import importlib.util
-
     import xarray as xr
-    spec = importlib.util.spec_from_file_location("sensitivity_check", SCRIPTS / "sensitivity_check.py")
-    check = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(check)
+    check = load_script("sensitivity_check")
     dims = ("parameter", "output", "level", "trial")
 
     def dataset(values, flags=None):
@@ -229,17 +232,7 @@ def test_sensitivity_check_counts_what_a_finer_reference_resolves():
 def test_check_muscles_finds_no_problem_and_its_arms_are_the_package_s(capsys):
     """The authoring check's own r x u moment arms against the package's tendon excursions: both are
     means over the elements crossing a level (a stale rescaling reported 45 mm differences here)."""
-    spec = importlib.util.spec_from_file_location("check_muscles", SCRIPTS / "check_muscles.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["check_muscles"] = module
-    spec.loader.exec_module(module)
-    old = sys.argv
-    sys.argv = ["check_muscles", "--quiet"]
-    try:
-        code = module.main()
-    finally:
-        sys.argv = old
-    out = capsys.readouterr().out
-    assert "== 0 action mismatches, 0 other problems ==" in out and code == 0
+    out = run_script("check_muscles", ["--quiet"], capsys)             # exit code 0
+    assert "== 0 action mismatches, 0 other problems ==" in out
     worst = float(out.split("largest difference of tendon-excursion and r x u arms ")[1].split()[0])
     assert worst < 1e-3
